@@ -1,0 +1,46 @@
+# dsgen: `make demo` renders a small AO data set, `make test` runs the tests. Both set up first.
+PY      := .venv/bin/python
+PIP     := .venv/bin/pip
+STAMP   := .venv/.installed
+DEMO    := data/demo-ao
+
+.PHONY: setup demo test bench lint clean llvm
+
+# Create .venv, install CPU torch first (a plain `torch` would pull a CUDA build), then dsgen.
+setup: llvm $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e ".[test]"
+	touch $(STAMP)
+
+# Mitsuba's llvm_ad_rgb needs a shared libLLVM >= 16; install it on Debian when running as root.
+llvm:
+	@bash scripts/ensure-llvm.sh
+
+# Render a small AO data set from the built-in scenes and write its preview.
+demo: setup
+	.venv/bin/dsgen render --effect ao --views 6 --test-views 4 --res 128 --spp 32 --test-spp 128 \
+		--shard-size 3 --attributes all --out $(DEMO)
+	.venv/bin/dsgen preview $(DEMO) --n 6
+	@echo "data set: $(DEMO)   manifest: $(DEMO)/dataset.json   previews: $(DEMO)/preview/*.png"
+
+# Run the test suite (tiny renders; `-m slow` for the longer ones).
+test: setup
+	$(PY) -m pytest -q
+
+# Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
+bench: setup
+	$(PY) bench/bench_ao.py
+
+# ruff check and format check.
+lint: setup
+	.venv/bin/ruff check src tests bench
+	.venv/bin/ruff format --check src tests bench
+
+# Remove the virtual environment, demo data and caches.
+clean:
+	rm -rf .venv data .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,15 @@
+"""The effect table: one module per effect, listed here by hand."""
+
+from __future__ import annotations
+
+from dsgen.effects import ao
+from dsgen.effects.base import EffectSpec
+
+EFFECTS: dict[str, EffectSpec] = {spec.name: spec for spec in (ao.SPEC,)}
+
+
+def get_effect(name: str) -> EffectSpec:
+    """The effect called `name`; unknown names raise a ValueError listing the known ones."""
+    if name not in EFFECTS:
+        raise ValueError(f"unknown effect {name!r}; known: {', '.join(EFFECTS)}")
+    return EFFECTS[name]

@@ -1,0 +1,174 @@
+"""A render as a list of independent tasks, one shard each (no renderer imports).
+
+Any subset of the tasks, run in any order and in any process, writes the same shards; a task
+whose shard already exists is complete. This is the seam a distributed executor builds on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dsgen.effects import get_effect
+from dsgen.scene.recipe import Recipe, SceneError, builtin_recipes, parse
+
+SPLITS = ("train", "val", "test")
+NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Everything that determines a data set's bytes; saved as `render.json` beside it."""
+
+    effect: str
+    """Effect name from the effect table (ao, ...)."""
+    scenes: tuple[str, ...] = ("all",)
+    """Built-in names, 'train', 'test', 'all', or recipe paths."""
+    views: int = 1000
+    """Base views per train scene (train + val), as in the paper."""
+    test_views: int = 250
+    """Base views per test scene."""
+    val_fraction: float = 0.1
+    """Fraction of each train scene's views that go to val (paper: 6,000 of 60,000)."""
+    res: int = 0
+    """Image width and height; 0 means the effect's default."""
+    spp: int = 0
+    """Reference spp for train and val; 0 means the effect's default."""
+    test_spp: int = 0
+    """Reference spp for test; 0 means the effect's default."""
+    seed: int = 0
+    """Data set seed; every view's randomness derives from (seed, scene, view index)."""
+    shard_size: int = 100
+    """Views per shard (one task)."""
+    attributes: str = "inputs"
+    """'inputs' (the effect's Table 1 inputs + mask), 'all', or a comma-separated list."""
+    fov: float = 50.0
+    texture_prob: float = 0.5
+    texture_dirs: tuple[str, ...] = ()
+    """Image folders added to the procedural texture pool."""
+    min_coverage: float = 0.6
+    params: dict = field(default_factory=dict)
+    """Effect parameters (fields of the effect's params dataclass)."""
+
+    def resolved(self) -> RenderConfig:
+        """This config with effect defaults filled in and every value checked."""
+        spec = get_effect(self.effect)
+        for name, value, low in (
+            ("views", self.views, 1), ("test-views", self.test_views, 0), ("spp", self.spp, 0),
+            ("test-spp", self.test_spp, 0), ("res", self.res, 0), ("shard-size", self.shard_size, 1),
+        ):
+            if value < low:
+                raise ValueError(f"--{name} must be >= {max(low, 1)}, got {value}")
+        if self.res and self.res < 8:
+            raise ValueError(f"--res must be >= 8, got {self.res}")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0 < self.fov < 180:
+            raise ValueError(f"--fov must be in (0, 180) degrees, got {self.fov}")
+        if not 0 <= self.texture_prob <= 1:
+            raise ValueError(f"--texture-prob must be in [0, 1], got {self.texture_prob}")
+        try:
+            params = dataclasses.asdict(spec.params(**self.params))
+        except TypeError as e:
+            raise ValueError(f"effect {spec.name!r}: {e}") from None
+        return dataclasses.replace(
+            self,
+            res=self.res or spec.resolution,
+            spp=self.spp or spec.spp,
+            test_spp=self.test_spp or spec.test_spp,
+            params=params,
+        )
+
+    def to_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["scenes"], d["texture_dirs"] = list(self.scenes), list(self.texture_dirs)
+        return d
+
+    @staticmethod
+    def from_json(d: dict) -> RenderConfig:
+        d = dict(d)
+        d["scenes"], d["texture_dirs"] = tuple(d["scenes"]), tuple(d["texture_dirs"])
+        return RenderConfig(**d)
+
+
+@dataclass(frozen=True)
+class Task:
+    """Views [start, start + count) of one scene, written to one shard of one split."""
+
+    split: str
+    scene: str
+    start: int
+    count: int
+    spp: int
+
+    @property
+    def shard(self) -> str:
+        """The shard path relative to the data set folder."""
+        return f"{self.split}/{self.scene}-{self.start:06d}.tar"
+
+
+def resolve_scenes(names: tuple[str, ...]) -> list[Recipe]:
+    """Recipes for a --scenes list: built-in names, 'train', 'test', 'all' and recipe paths."""
+    builtin = builtin_recipes()
+    out: dict[str, Recipe] = {}
+    for name in names:
+        name = name.strip()
+        if name in ("all", "train", "test"):
+            out.update({r.name: r for r in builtin.values() if name in ("all", r.split)})
+        elif name in builtin:
+            out[name] = builtin[name]
+        elif name.endswith(".toml") or Path(name).exists():
+            recipe = parse(Path(name))
+            out[recipe.name] = recipe
+        else:
+            raise SceneError(
+                f"unknown scene {name!r}; known: train, test, all, {', '.join(builtin)} "
+                "or a path to a .toml recipe"
+            )
+    for r in out.values():
+        if not NAME_RE.match(r.name):
+            raise SceneError(f"scene name {r.name!r} ({r.path}) may hold only letters, digits, _ and -")
+    if not out:
+        raise SceneError("no scenes selected")
+    return list(out.values())
+
+
+def split_views(cfg: RenderConfig, recipe: Recipe) -> dict[str, range]:
+    """View indices per split for one scene: train scenes give train then val, test gives test."""
+    if recipe.split == "test":
+        return {"test": range(cfg.test_views)}
+    n_val = round(cfg.views * cfg.val_fraction)
+    return {"train": range(cfg.views - n_val), "val": range(cfg.views - n_val, cfg.views)}
+
+
+def plan(cfg: RenderConfig, recipes: list[Recipe]) -> list[Task]:
+    """All tasks of a render, in a fixed order (scene by scene)."""
+    tasks = []
+    for recipe in recipes:
+        for split, views in split_views(cfg, recipe).items():
+            spp = cfg.test_spp if split == "test" else cfg.spp
+            for start in range(views.start, views.stop, cfg.shard_size):
+                count = min(cfg.shard_size, views.stop - start)
+                tasks.append(Task(split, recipe.name, start, count, spp))
+    return tasks
+
+
+def save_config(out: Path, cfg: RenderConfig) -> None:
+    """Write `render.json`, or check that an existing one is this same render (resume)."""
+    path = out / "render.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != cfg.to_json():
+            diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
+            raise ValueError(
+                f"'{out}' holds a different render (differs in: {', '.join(diff)}); "
+                "choose another --out or delete it"
+            )
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(cfg.to_json(), indent=2))
+    tmp.replace(path)

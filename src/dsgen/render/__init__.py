@@ -1,0 +1,1 @@
+"""The renderer side: the only part of dsgen that imports mitsuba and drjit."""

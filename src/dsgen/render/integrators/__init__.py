@@ -1,0 +1,1 @@
+"""dsgen's Mitsuba integrator plugins; importing a module registers its plugin."""

@@ -1,0 +1,58 @@
+"""`dsgen_ao`: ray-traced ambient occlusion in world space with a fixed world-space radius.
+
+Parameters
+----------
+radius : float, default 1.0
+    Occluders farther than this (metres) along a ray do not count.
+weighting : str, default "cosine"
+    "cosine": cosine-weighted AO, (1/pi) integral of V cos over the hemisphere;
+    "uniform": the fraction of unblocked hemisphere directions (the paper's wording).
+
+Each sample traces one primary ray and one occlusion ray; rays that miss the scene return 1
+(nothing occludes the sky). The hemisphere is the camera-facing side of the shading normal.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+WEIGHTINGS = ("cosine", "uniform")
+
+
+class AOIntegrator(mi.SamplingIntegrator):
+    def __init__(self, props: mi.Properties):
+        super().__init__(props)
+        self.radius = float(props.get("radius", 1.0))
+        self.weighting = str(props.get("weighting", "cosine"))
+        if not self.radius > 0:
+            raise ValueError(f"dsgen_ao: radius must be > 0, got {self.radius}")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(
+                f"dsgen_ao: unknown weighting {self.weighting!r}; known: {', '.join(WEIGHTINGS)}"
+            )
+
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        si = scene.ray_intersect(mi.Ray3f(ray), active)
+        hit = active & si.is_valid()
+
+        # --------------------- Occlusion ray in the facing hemisphere ---------------------
+        n = si.sh_frame.n
+        n = dr.select(dr.dot(n, ray.d) > 0, -n, n)
+        u = sampler.next_2d(hit)
+        if self.weighting == "cosine":
+            local = mi.warp.square_to_cosine_hemisphere(u)
+        else:
+            local = mi.warp.square_to_uniform_hemisphere(u)
+        occ_ray = si.spawn_ray(mi.Frame3f(n).to_world(local))
+        occ_ray.maxt = self.radius
+        occluded = scene.ray_test(occ_ray, hit)
+
+        ao = dr.select(occluded, 0.0, 1.0)
+        return mi.Color3f(ao), True, []
+
+    def to_string(self):
+        return f"AOIntegrator[radius={self.radius}, weighting={self.weighting}]"
+
+
+mi.register_integrator("dsgen_ao", lambda props: AOIntegrator(props))

@@ -1,0 +1,85 @@
+"""Per-view material tables on the device, looked up per hit by object index (box-mapped textures)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from dsgen.scene.model import Material
+
+
+@dataclass
+class Hit:
+    """Material parameters at a batch of surface points (drjit arrays)."""
+
+    rdiff: mi.Color3f
+    rspec: mi.Color3f
+    rgloss: mi.Float
+    rscatt: mi.Color3f
+
+
+class TexturePool:
+    """The texture pool as one (T, S, S, 3) device texture, bilinear and repeating in u and v."""
+
+    def __init__(self, pool: np.ndarray):
+        self.count = len(pool)
+        data = pool if len(pool) else np.ones((1, 1, 1, 3), np.float32)
+        self.texture = mi.Texture3f(
+            mi.TensorXf(np.ascontiguousarray(data, np.float32)),
+            use_accel=False,
+            filter_mode=dr.FilterMode.Linear,
+            wrap_mode=dr.WrapMode.Repeat,
+        )
+
+    def eval(self, layer: mi.Float, uv: mi.Point2f) -> mi.Color3f:
+        # z at a layer's centre weights that layer alone, so layers never blend.
+        z = (layer + 0.5) / max(self.count, 1)
+        return mi.Color3f(self.texture.eval(mi.Point3f(uv.x, uv.y, z)))
+
+
+def box_uv(p: mi.Point3f, n: mi.Normal3f, origin: mi.Point3f, tile: mi.Float) -> mi.Point2f:
+    """Box mapping: project onto the axis plane the geometric normal is closest to, in tiles."""
+    q = (p - origin) / tile
+    a = dr.abs(n)
+    use_x = (a.x >= a.y) & (a.x >= a.z)
+    use_y = ~use_x & (a.y >= a.z)
+    return dr.select(
+        use_x, mi.Point2f(q.z, q.y), dr.select(use_y, mi.Point2f(q.x, q.z), mi.Point2f(q.x, q.y))
+    )
+
+
+class MaterialTable:
+    """One view's materials as device arrays indexed by object."""
+
+    def __init__(self, materials: list[Material], origins: mi.Point3f, textures: TexturePool):
+        def col(name):
+            return mi.Color3f(np.array([getattr(m, name) for m in materials], np.float32).T)
+
+        def scalar(name, dtype=np.float32):
+            return mi.Float(np.array([getattr(m, name) for m in materials], dtype))
+
+        self.rdiff, self.rspec, self.rscatt = col("rdiff"), col("rspec"), col("rscatt")
+        self.rgloss, self.tile, self.texture = scalar("rgloss"), scalar("tile"), scalar("texture")
+        if textures.count == 0 and any(m.texture >= 0 for m in materials):
+            raise ValueError("materials use textures but the texture pool is empty")
+        self.origins = origins
+        self.textures = textures
+
+    def lookup(self, obj: mi.UInt32, p: mi.Point3f, n: mi.Normal3f, active: mi.Bool) -> Hit:
+        """Material at surface points `p` with geometric normals `n` on objects `obj`."""
+        rdiff = dr.gather(mi.Color3f, self.rdiff, obj, active)
+        layer = dr.gather(mi.Float, self.texture, obj, active)
+        textured = active & (layer >= 0)
+        if dr.any(textured):
+            origin = dr.gather(mi.Point3f, self.origins, obj, textured)
+            uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
+            rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv), rdiff)
+        return Hit(
+            rdiff,
+            dr.gather(mi.Color3f, self.rspec, obj, active),
+            dr.gather(mi.Float, self.rgloss, obj, active),
+            dr.gather(mi.Color3f, self.rscatt, obj, active),
+        )

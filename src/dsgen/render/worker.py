@@ -1,0 +1,101 @@
+"""Runs render tasks in this process: view sampling, attribute pass, reference, shard writing.
+
+EXR encoding and tar writing of one view overlap the rendering of the next.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from dsgen import __version__, backend
+from dsgen.effects import get_effect
+from dsgen.plan import RenderConfig, Task, resolve_scenes
+from dsgen.render.attributes import render_attributes
+from dsgen.render.geometry import RenderScene
+from dsgen.render.materials import MaterialTable, TexturePool
+from dsgen.sample import Sample, stored_attributes
+from dsgen.scene import recipe as recipes
+from dsgen.scene import textures
+from dsgen.schema import REFERENCES
+from dsgen.storage.shards import ShardWriter
+from dsgen.views import SurfaceSampler, ViewConfig, sample_view
+
+
+class Renderer:
+    """Renders the views of one RenderConfig; keeps the scene it rendered last loaded."""
+
+    def __init__(self, cfg: RenderConfig, variant: str | None = None):
+        self.cfg = cfg
+        self.variant = backend.variant(variant)
+        self.spec = get_effect(cfg.effect)
+        self.reference = self.spec.make_reference(self.spec.params(**cfg.params))
+        pool = textures.pool([Path(d) for d in cfg.texture_dirs])
+        self.textures = TexturePool(pool)
+        self.view_cfg = ViewConfig(
+            width=cfg.res, height=cfg.res, fov=cfg.fov, min_coverage=cfg.min_coverage,
+            texture_prob=cfg.texture_prob, textures=len(pool),
+        )
+        self.recipes = {r.name: r for r in resolve_scenes(cfg.scenes)}
+        self.attrs = stored_attributes(self.spec, cfg.attributes)
+        self.ref = REFERENCES[self.spec.reference]
+        self.render_seconds = 0.0
+        """Seconds spent inside Mitsuba calls (probe rays, attribute pass, reference)."""
+        self._loaded: tuple[str, RenderScene, SurfaceSampler] | None = None
+
+    def scene(self, name: str) -> tuple[RenderScene, SurfaceSampler]:
+        if self._loaded is None or self._loaded[0] != name:
+            scene = recipes.load(self.recipes[name])
+            self._loaded = (name, RenderScene(scene), SurfaceSampler(scene))
+        return self._loaded[1], self._loaded[2]
+
+    def render_view(self, task: Task, index: int) -> Sample:
+        """View `index` of the task's scene, rendered with the task's spp."""
+        rs, targets = self.scene(task.scene)
+        t0 = time.perf_counter()
+        view = sample_view(rs.source, index, self.cfg.seed, self.view_cfg, rs.probe, targets)
+        t1 = time.perf_counter()
+        table = MaterialTable(view.materials, rs.origins, self.textures)
+        attributes = render_attributes(rs, view.camera, view.light, table)
+        t2 = time.perf_counter()
+        reference = self.reference(rs, view, task.spp)
+        t3 = time.perf_counter()
+        self.render_seconds += t3 - t0
+        meta = {
+            "scene": task.scene,
+            "scene_source": rs.source.source,
+            "split": task.split,
+            "view": index,
+            "seed": self.cfg.seed,
+            "effect": self.spec.name,
+            "effect_params": self.cfg.params,
+            "spp": task.spp,
+            "attributes": [b.name for b in self.attrs],
+            "reference": self.ref.name,
+            "dsgen": __version__,
+            "variant": self.variant,
+            **view.to_json(),
+            "timing": {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2},
+        }
+        return Sample(f"{task.scene}-{index:06d}", attributes, reference, meta)
+
+    def run_task(self, out: Path, task: Task, on_view: Callable[[], None] = lambda: None) -> bool:
+        """Render and write one task's shard; False if it was already complete."""
+        path = Path(out) / task.shard
+        if path.exists():
+            return False
+        with ShardWriter(path) as writer, ThreadPoolExecutor(1) as encoder:
+            pending = None
+            for index in range(task.start, task.start + task.count):
+                sample = self.render_view(task, index)
+                if pending is not None:
+                    pending.result()
+                pending = encoder.submit(
+                    lambda s=sample: writer.write(s.key, s.members(self.attrs, self.ref))
+                )
+                on_view()
+            if pending is not None:
+                pending.result()
+        return True

@@ -1,0 +1,59 @@
+"""A sample: stored attributes, reference and provenance json, encoded as shard members."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from dsgen.effects.base import EffectSpec
+from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer, get_attribute
+from dsgen.storage import exr
+
+
+def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
+    """Buffers a data set stores: 'inputs' (Table 1 + mask), 'all', or a comma-separated list."""
+    if which == "inputs":
+        names = [*spec.inputs, "mask"]
+    elif which == "all":
+        names = [
+            b.name for b in ATTRIBUTES.values() if b.filled_by in ("attributes", spec.name)
+        ]
+    else:
+        names = [n.strip() for n in which.split(",") if n.strip()]
+        for n in names:
+            get_attribute(n)
+        if "mask" not in names:
+            names.append("mask")
+    return [ATTRIBUTES[n] for n in names]
+
+
+@dataclass
+class Sample:
+    """One rendered view: (H, W, C) float32 arrays per buffer and its json provenance."""
+
+    key: str
+    attributes: dict[str, np.ndarray]
+    reference: np.ndarray
+    meta: dict
+
+    def members(self, attrs: list[Buffer], ref: Buffer) -> dict[str, bytes]:
+        """Shard members: half-float EXRs and the json."""
+        return {
+            "attrs.exr": exr.encode(attrs, self.attributes),
+            "ref.exr": exr.encode([ref], {ref.name: self.reference}),
+            "json": json.dumps(self.meta, indent=1, sort_keys=True).encode(),
+        }
+
+
+def decode(members: dict[str, bytes]) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+    """(attributes, reference, meta) from shard members, channel layout read from the json."""
+    meta = json.loads(members["json"])
+    attrs = [get_attribute(n) for n in meta["attributes"]]
+    ref = REFERENCES[meta["reference"]]
+    return (
+        exr.decode(attrs, members["attrs.exr"]),
+        exr.decode([ref], members["ref.exr"])[ref.name],
+        meta,
+    )

@@ -1,0 +1,1 @@
+"""Scenes: recipes (TOML), procedural generators and mesh import, into one world-space model."""

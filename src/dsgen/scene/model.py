@@ -1,0 +1,82 @@
+"""The scene model every stage shares: objects as triangle meshes, optional fixed cameras, light."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Material:
+    """Per-object material: normalised modified Phong plus a mean free path for subsurface effects."""
+
+    rdiff: tuple[float, float, float]
+    """Diffuse colour; multiplied by the texture where one is assigned."""
+    rspec: tuple[float, float, float]
+    rgloss: float
+    """Phong exponent n of the specular lobe."""
+    rscatt: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    """Christensen-Burley mean free path per colour channel, metres."""
+    texture: int = -1
+    """Index into the texture pool, or -1 for none."""
+    tile: float = 1.0
+    """Box-mapped texture period, metres."""
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One object (one material): float64 vertices (N, 3) in world space, int faces (M, 3)."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    material: Material | None = None
+    """A fixed material from the recipe; None means sampled per view."""
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A camera given by a recipe, already in world space (+Y up)."""
+
+    origin: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    fov: float = 50.0
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """An isotropic point light: world position (metres) and RGB intensity (W/sr)."""
+
+    position: tuple[float, float, float]
+    intensity: tuple[float, float, float]
+
+    def to_json(self) -> dict:
+        return {"type": "point", "position": list(self.position), "intensity": list(self.intensity)}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole scene in world space: what the renderer loads and the view sampler looks at."""
+
+    name: str
+    split: str
+    objects: list[SceneObject]
+    cameras: list[CameraSpec] = field(default_factory=list)
+    light: PointLight | None = None
+    source: str = ""
+    """Where the scene came from: a recipe path or a built-in generator."""
+
+    @property
+    def triangles(self) -> int:
+        return sum(len(o.faces) for o in self.objects)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) world-space bounding box of all objects."""
+        v = np.concatenate([o.vertices for o in self.objects])
+        return np.stack([v.min(0), v.max(0)])

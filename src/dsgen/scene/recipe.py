@@ -1,0 +1,183 @@
+"""Scene recipes: TOML files naming a generator or mesh files, optional cameras and a light.
+
+Coordinates in a recipe are in its own axes (`up_axis = "y"` or `"z"`); loading converts them to
+dsgen's world space (+Y up, metres).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dsgen.scene.model import CameraSpec, Material, PointLight, Scene, SceneObject
+
+SPLITS = ("train", "test")
+# Z-up (Blender) to Y-up: a -90 degree rotation about x, (x, y, z) -> (x, z, -y).
+Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+
+
+class SceneError(ValueError):
+    """A recipe or mesh that cannot become a scene; the message names the bad value."""
+
+
+@dataclass(frozen=True)
+class MeshEntry:
+    """A mesh file of a recipe, path relative to the recipe, optional fixed material."""
+
+    path: Path
+    material: Material | None = None
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A parsed recipe: either `generator` (built-in procedural scene) or `meshes`."""
+
+    name: str
+    split: str
+    path: Path
+    generator: str | None = None
+    seed: int = 0
+    meshes: list[MeshEntry] = field(default_factory=list)
+    cameras: list[CameraSpec] = field(default_factory=list)
+    light: PointLight | None = None
+    up_axis: str = "y"
+
+
+def builtin_dir() -> Path:
+    """The folder of built-in recipes: $DSGEN_SCENES, else `scenes/` of the source checkout."""
+    env = os.environ.get("DSGEN_SCENES")
+    return Path(env) if env else Path(__file__).resolve().parents[3] / "scenes"
+
+
+def builtin_recipes() -> dict[str, Recipe]:
+    """Built-in recipes by name, train scenes first."""
+    recipes = [parse(p) for p in sorted(builtin_dir().glob("*.toml"))]
+    recipes.sort(key=lambda r: (SPLITS.index(r.split), r.name))
+    return {r.name: r for r in recipes}
+
+
+def _vec3(value, what: str) -> tuple[float, float, float]:
+    a = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise SceneError(f"{what} must be a list of 3 finite numbers, got {value!r}")
+    return tuple(float(x) for x in a)
+
+
+def _material(d: dict, where: str) -> Material:
+    allowed = {"rdiff", "rspec", "rgloss", "rscatt"}
+    if unknown := set(d) - allowed:
+        raise SceneError(f"{where}: unknown material keys {sorted(unknown)}; known: {sorted(allowed)}")
+    rgloss = d.get("rgloss", 1.0)
+    if not isinstance(rgloss, int | float) or rgloss < 0:
+        raise SceneError(f"{where}: rgloss must be a number >= 0, got {rgloss!r}")
+    return Material(
+        rdiff=_vec3(d.get("rdiff", [0.5, 0.5, 0.5]), f"{where}.rdiff"),
+        rspec=_vec3(d.get("rspec", [0.0, 0.0, 0.0]), f"{where}.rspec"),
+        rgloss=float(rgloss),
+        rscatt=_vec3(d.get("rscatt", [0.01, 0.01, 0.01]), f"{where}.rscatt"),
+    )
+
+
+def parse(path: Path) -> Recipe:
+    """Read and validate one recipe file (no meshes are loaded yet)."""
+    path = Path(path)
+    try:
+        d = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise SceneError(f"cannot read scene recipe '{path}': {e}") from None
+    allowed = {"name", "split", "generator", "seed", "mesh", "camera", "light", "up_axis"}
+    if unknown := set(d) - allowed:
+        raise SceneError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(allowed)}")
+    split = d.get("split", "test")
+    if split not in SPLITS:
+        raise SceneError(f"{path}: split must be one of {SPLITS}, got {split!r}")
+    up_axis = d.get("up_axis", "y")
+    if up_axis not in ("y", "z"):
+        raise SceneError(f"{path}: up_axis must be 'y' or 'z', got {up_axis!r}")
+    if ("generator" in d) == ("mesh" in d):
+        raise SceneError(f"{path}: a recipe needs exactly one of 'generator' or [[mesh]] entries")
+    meshes = []
+    for i, m in enumerate(d.get("mesh", [])):
+        if "path" not in m:
+            raise SceneError(f"{path}: mesh {i} has no 'path'")
+        mat = _material(m["material"], f"{path}: mesh {i} material") if "material" in m else None
+        meshes.append(MeshEntry(path.parent / m["path"], mat))
+    cameras = []
+    for i, c in enumerate(d.get("camera", [])):
+        fov = c.get("fov", 50.0)
+        if not isinstance(fov, int | float) or not 0 < fov < 180:
+            raise SceneError(f"{path}: camera {i} fov must be in (0, 180) degrees, got {fov!r}")
+        cameras.append(
+            CameraSpec(
+                _vec3(c.get("origin"), f"camera {i} origin"),
+                _vec3(c.get("target"), f"camera {i} target"),
+                _vec3(c.get("up", [0.0, 1.0, 0.0] if up_axis == "y" else [0.0, 0.0, 1.0]), "up"),
+                float(fov),
+            )
+        )
+    light = None
+    if "light" in d:
+        light = PointLight(
+            _vec3(d["light"].get("position"), "light position"),
+            _vec3(d["light"].get("intensity", [20.0, 20.0, 20.0]), "light intensity"),
+        )
+    return Recipe(
+        name=d.get("name", path.stem),
+        split=split,
+        path=path,
+        generator=d.get("generator"),
+        seed=int(d.get("seed", 0)),
+        meshes=meshes,
+        cameras=cameras,
+        light=light,
+        up_axis=up_axis,
+    )
+
+
+def scene_key(name: str) -> int:
+    """A stable 32-bit number for a scene name, one input of every per-view seed."""
+    return zlib.crc32(name.encode())
+
+
+def _to_world(recipe: Recipe, points) -> tuple[float, float, float]:
+    p = np.asarray(points, float)
+    return tuple((Z_UP_TO_Y_UP @ p).tolist()) if recipe.up_axis == "z" else tuple(p.tolist())
+
+
+def load(recipe: Recipe) -> Scene:
+    """Build the world-space scene of a recipe: run its generator or import its meshes."""
+    from dsgen.scene import meshes as mesh_io
+
+    if recipe.generator:
+        from dsgen.scene.generators import get_generator
+
+        try:
+            spec = get_generator(recipe.generator)
+        except ValueError as e:
+            raise SceneError(f"{recipe.path}: {e}") from None
+        rng = np.random.default_rng([recipe.seed, scene_key(recipe.name)])
+        objects = mesh_io.from_trimeshes(spec.build(rng), None, recipe.name)
+    else:
+        objects = []
+        for entry in recipe.meshes:
+            objects += mesh_io.load_file(entry.path, entry.material)
+    if recipe.up_axis == "z":
+        objects = [
+            SceneObject(o.name, o.vertices @ Z_UP_TO_Y_UP.T, o.faces, o.material) for o in objects
+        ]
+    if not objects or sum(len(o.faces) for o in objects) == 0:
+        raise SceneError(f"scene {recipe.name!r} ({recipe.path}) has no triangles")
+    cameras = [
+        CameraSpec(_to_world(recipe, c.origin), _to_world(recipe, c.target),
+                   _to_world(recipe, c.up), c.fov)
+        for c in recipe.cameras
+    ]
+    light = None
+    if recipe.light:
+        light = PointLight(_to_world(recipe, recipe.light.position), recipe.light.intensity)
+    return Scene(recipe.name, recipe.split, objects, cameras, light, str(recipe.path))

@@ -1,0 +1,90 @@
+"""The one table of per-pixel buffers: names, channels, EXR channel names and frames.
+
+Writer, reader, loader, previews and tests all read this table; nothing else spells channel names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_XYZ = ("X", "Y", "Z")
+_RGB = ("R", "G", "B")
+
+
+@dataclass(frozen=True)
+class Buffer:
+    """One per-pixel buffer: its name, EXR channel suffixes, coordinate frame and meaning."""
+
+    name: str
+    suffixes: tuple[str, ...]
+    frame: str
+    """'camera', 'world', 'image', 'material', 'radiance' or 'none' (tells augmentation what to do)."""
+    meaning: str
+    filled_by: str = "attributes"
+    """Which stage writes it: the attribute pass, or the effect that needs it."""
+
+    @property
+    def channels(self) -> int:
+        return len(self.suffixes)
+
+    @property
+    def exr_channels(self) -> list[str]:
+        """EXR channel names, e.g. ['Ps.X', 'Ps.Y', 'Ps.Z']; one-channel buffers use their name."""
+        if self.suffixes == ("",):
+            return [self.name]
+        return [f"{self.name}.{s}" for s in self.suffixes]
+
+
+ATTRIBUTES: dict[str, Buffer] = {
+    b.name: b
+    for b in (
+        Buffer("Ps", _XYZ, "camera", "camera-space position (OpenCV: x right, y down, z forward)"),
+        Buffer("Ns", _XYZ, "camera", "camera-space unit shading normal, facing the camera"),
+        Buffer("Nw", _XYZ, "world", "world-space unit shading normal, facing the camera"),
+        Buffer("Ds", ("",), "camera", "camera-space depth Ps.z"),
+        Buffer("Dfocal", ("",), "camera", "signed distance to the focal plane along z", "dof"),
+        Buffer("B", ("",), "none", "circle-of-confusion parameter of the lens", "dof"),
+        Buffer("Cw", _XYZ, "world", "world-space unit direction from the surface to the camera"),
+        Buffer("Rdiff", _RGB, "material", "Phong diffuse colour (textured)"),
+        Buffer("Rspec", _RGB, "material", "Phong specular colour"),
+        Buffer("Rgloss", ("",), "material", "Phong glossiness exponent"),
+        Buffer("Rscatt", _RGB, "material", "mean free path per colour channel, metres"),
+        Buffer("L", _RGB, "radiance", "direct light: Phong, point light, hard shadows"),
+        Buffer("Ldiff", _RGB, "radiance", "diffuse-only direct light"),
+        Buffer("F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "mb"),
+        Buffer("mask", ("",), "none", "1 where a surface was hit, 0 on background"),
+    )
+}
+
+REFERENCES: dict[str, Buffer] = {
+    b.name: b
+    for b in (
+        Buffer("AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "ao"),
+        Buffer("RGB", _RGB, "radiance", "colour reference image", "effect"),
+    )
+}
+
+
+def get_attribute(name: str) -> Buffer:
+    """The buffer called `name`; unknown names raise a ValueError that lists the known ones."""
+    if name not in ATTRIBUTES:
+        raise ValueError(f"unknown attribute {name!r}; known: {', '.join(ATTRIBUTES)}")
+    return ATTRIBUTES[name]
+
+
+def channel_layout(buffers: list[Buffer]) -> list[str]:
+    """The EXR channel names of `buffers`, in order."""
+    return [c for b in buffers for c in b.exr_channels]
+
+
+def split_channels(buffers: list[Buffer], stacked: np.ndarray) -> dict[str, np.ndarray]:
+    """Split an (H, W, C) array laid out as `channel_layout(buffers)` into (H, W, c) per buffer."""
+    out, start = {}, 0
+    for b in buffers:
+        out[b.name] = stacked[..., start : start + b.channels]
+        start += b.channels
+    if start != stacked.shape[-1]:
+        raise ValueError(f"expected {start} channels, got {stacked.shape[-1]}")
+    return out

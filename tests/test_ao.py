@@ -1,0 +1,127 @@
+"""The dsgen_ao integrator against closed forms, its convergence rate and Mitsuba's path tracer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dsgen.camera import Camera, look_at
+from tests.conftest import floor_and_wall, open_plane
+
+
+def ao_closed_form(d: float, radius: float, weighting: str) -> float:
+    """AO of a floor point at distance d from an infinite wall, occluders within `radius`.
+
+    Occluded directions are those with w_x > a = d / radius. Cosine-weighted directions project to
+    a uniform disk (Malley), so the occluded share is a disk segment's area over pi; uniform
+    directions cover a hemisphere cap of area pi (1 - a) out of 2 pi.
+    """
+    a = min(d / radius, 1.0)
+    if weighting == "cosine":
+        return 1 - (np.arccos(a) - a * np.sqrt(1 - a * a)) / np.pi
+    return 1 - (1 - a) / 2
+
+
+def integrator(mi, radius=1.0, weighting="cosine"):
+    return mi.load_dict({"type": "dsgen_ao", "radius": radius, "weighting": weighting})
+
+
+def ao_at_origin(mi, scene, integ, lanes: int, seed: int = 0) -> np.ndarray:
+    """`lanes` one-sample AO estimates at the floor point (0, 0, 0), from straight above."""
+    sampler = mi.load_dict({"type": "independent"})
+    sampler.seed(seed, lanes)
+    ray = mi.Ray3f(mi.Point3f(0, 1, 0), mi.Vector3f(0, -1, 0))
+    value, _, _ = integ.sample(scene, sampler, ray)
+    return np.array(value.x)
+
+
+@pytest.fixture(scope="module")
+def render_scene(mi):
+    from dsgen.render.geometry import RenderScene
+
+    return {d: RenderScene(floor_and_wall(d)).mi_scene for d in (0.25, 0.5, 0.9, 1.5)}
+
+
+@pytest.mark.parametrize("weighting", ["cosine", "uniform"])
+@pytest.mark.parametrize("d", [0.25, 0.5, 0.9, 1.5])
+def test_floor_next_to_wall_matches_closed_form(mi, render_scene, d, weighting):
+    lanes = 1 << 18
+    est = ao_at_origin(mi, render_scene[d], integrator(mi, 1.0, weighting), lanes)
+    expected = ao_closed_form(d, 1.0, weighting)
+    sigma = np.sqrt(max(expected * (1 - expected), 1e-12) / lanes)
+    assert abs(est.mean() - expected) < 4 * sigma + 1e-7, (est.mean(), expected)
+    if d > 1.0:
+        assert np.all(est == 1.0)  # the wall is out of reach: exactly unoccluded
+
+
+def test_open_plane_is_exactly_one(mi):
+    from dsgen.render.geometry import RenderScene
+    from dsgen.render.sensor import sensor_for
+
+    rs = RenderScene(open_plane())
+    cam = Camera(look_at([0, 2, 3], [0, 0, 0]), 50.0, 32, 32)
+    img = mi.render(rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=16)
+    assert np.all(np.array(img) == 1.0)
+
+
+def test_radius_limits_occlusion(mi, render_scene):
+    """With a radius shorter than the distance to the wall nothing occludes; longer, it does."""
+    near = ao_at_origin(mi, render_scene[0.5], integrator(mi, 0.45), 4096)
+    far = ao_at_origin(mi, render_scene[0.5], integrator(mi, 5.0), 4096)
+    assert np.all(near == 1.0)
+    assert far.mean() < ao_closed_form(0.5, 5.0, "cosine") + 0.03
+
+
+def test_error_falls_like_one_over_sqrt_spp(mi):
+    """Per-pixel RMSE against the closed form, at 4 and 64 spp: the ratio is sqrt(16) = 4."""
+    from dsgen.render.geometry import RenderScene
+    from dsgen.render.sensor import sensor_for
+
+    d_wall, height, n = 1.2, 3.0, 48
+    rs = RenderScene(floor_and_wall(d_wall))
+    # Straight down at the floor; image columns run along +x, towards the wall.
+    cam = Camera(look_at([0, height, 0], [0, 0, 0], up=(0, 0, -1)), 40.0, n, n)
+    col = np.arange(n) + 0.5
+    x = (col - cam.K[0, 2]) / cam.K[0, 0] * height
+    expected = np.array([ao_closed_form(d_wall - xi, 1.0, "cosine") for xi in x])[None, :]
+    rmse = {}
+    for spp in (4, 64):
+        img = mi.render(rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=spp, seed=7)
+        rmse[spp] = np.sqrt(np.mean((np.array(img)[..., 0] - expected) ** 2))
+    assert 3.5 < rmse[4] / rmse[64] < 4.5, rmse
+
+
+def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
+    """Cosine AO with unbounded radius = radiance of a white diffuse surface lit by a uniform sky
+    of radiance 1 (one bounce): Mitsuba's `path` integrator with max_depth 2 computes that."""
+    from dsgen.render.sensor import sensor_for
+
+    scene_objects = floor_and_wall(0.4).objects
+    shapes = {}
+    for o in scene_objects:
+        import trimesh
+
+        path = tmp_path / f"{o.name}.ply"
+        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
+        shapes[o.name] = {
+            "type": "ply",
+            "filename": str(path),
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 1.0}},
+        }
+    scene = mi.load_dict(
+        {"type": "scene", **shapes, "sky": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}
+    )
+    cam = Camera(look_at([-1.5, 1.5, 1.0], [0.2, 0.3, 0.0]), 50.0, 32, 32)
+    spp = 512
+    ours = np.array(
+        mi.render(scene, sensor=sensor_for(cam), integrator=integrator(mi, 1e4), spp=spp, seed=1)
+    )[..., 0]
+    path = mi.load_dict({"type": "path", "max_depth": 2, "hide_emitters": True})
+    theirs = np.array(mi.render(scene, sensor=sensor_for(cam), integrator=path, spp=spp, seed=2))
+    theirs = theirs.mean(-1)
+    diff = ours - theirs
+    # Both are unbiased estimates of the same value: the mean difference is noise only.
+    sigma = np.sqrt(2 * 0.25 / spp / diff.size)
+    assert abs(diff.mean()) < 5 * sigma + 2e-3, diff.mean()
+    assert np.sqrt(np.mean(diff**2)) < 0.06
+    assert ours.min() < 0.8  # the test sees real occlusion, not just open sky
