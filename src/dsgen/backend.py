@@ -58,12 +58,12 @@ _chosen: str | None = None
 def variant(requested: str | None = None) -> str:
     """Set (once) and return the Mitsuba variant; `requested` overrides automatic choice."""
     global _chosen
+    if requested and requested not in VARIANTS:
+        raise BackendError(f"unknown variant {requested!r}; known: {', '.join(VARIANTS)}")
     if _chosen is not None:
         if requested and requested != _chosen:
             raise BackendError(f"variant already set to {_chosen!r}, cannot switch to {requested!r}")
         return _chosen
-    if requested and requested not in VARIANTS:
-        raise BackendError(f"unknown variant {requested!r}; known: {', '.join(VARIANTS)}")
     import mitsuba as mi
 
     candidates = [requested] if requested else list(VARIANTS)

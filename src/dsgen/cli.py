@@ -28,9 +28,9 @@ def render(
     views: int = typer.Option(1000, help="Base views per train scene (train + val)."),
     test_views: int = typer.Option(250, help="Base views per test scene."),
     scenes: str = typer.Option("all", help="Comma-separated: built-in names, train, test, all, recipe paths."),
-    res: int = typer.Option(0, help="Image size in pixels (square); 0: the effect's default (ao: 512)."),
-    spp: int = typer.Option(0, help="Reference samples per pixel, train and val; 0: default (ao: 64)."),
-    test_spp: int = typer.Option(0, help="Reference samples per pixel, test; 0: default (ao: 1024)."),
+    res: int = typer.Option(None, help="Image size in pixels (square) [default: the effect's, ao: 512]."),
+    spp: int = typer.Option(None, help="Reference spp, train and val [default: the effect's, ao: 64]."),
+    test_spp: int = typer.Option(None, help="Reference spp, test [default: the effect's, ao: 1024]."),
     val_fraction: float = typer.Option(0.1, help="Fraction of each train scene's views kept for val."),
     seed: int = typer.Option(0, help="Data set seed; views derive from (seed, scene, view index)."),
     shard_size: int = typer.Option(100, help="Views per shard."),
@@ -101,3 +101,7 @@ def scenes_list():
 
 def main():
     app()
+
+
+if __name__ == "__main__":
+    main()

@@ -33,12 +33,12 @@ class RenderConfig:
     """Base views per test scene."""
     val_fraction: float = 0.1
     """Fraction of each train scene's views that go to val (paper: 6,000 of 60,000)."""
-    res: int = 0
-    """Image width and height; 0 means the effect's default."""
-    spp: int = 0
-    """Reference spp for train and val; 0 means the effect's default."""
-    test_spp: int = 0
-    """Reference spp for test; 0 means the effect's default."""
+    res: int | None = None
+    """Image width and height; None means the effect's default."""
+    spp: int | None = None
+    """Reference spp for train and val; None means the effect's default."""
+    test_spp: int | None = None
+    """Reference spp for test; None means the effect's default."""
     seed: int = 0
     """Data set seed; every view's randomness derives from (seed, scene, view index)."""
     shard_size: int = 100
@@ -57,13 +57,11 @@ class RenderConfig:
         """This config with effect defaults filled in and every value checked."""
         spec = get_effect(self.effect)
         for name, value, low in (
-            ("views", self.views, 1), ("test-views", self.test_views, 0), ("spp", self.spp, 0),
-            ("test-spp", self.test_spp, 0), ("res", self.res, 0), ("shard-size", self.shard_size, 1),
+            ("views", self.views, 1), ("test-views", self.test_views, 0), ("spp", self.spp, 1),
+            ("test-spp", self.test_spp, 1), ("res", self.res, 8), ("shard-size", self.shard_size, 1),
         ):
-            if value < low:
-                raise ValueError(f"--{name} must be >= {max(low, 1)}, got {value}")
-        if self.res and self.res < 8:
-            raise ValueError(f"--res must be >= 8, got {self.res}")
+            if value is not None and value < low:
+                raise ValueError(f"--{name} must be >= {low}, got {value}")
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
         if not 0 < self.fov < 180:
@@ -79,6 +77,7 @@ class RenderConfig:
             res=self.res or spec.resolution,
             spp=self.spp or spec.spp,
             test_spp=self.test_spp or spec.test_spp,
+            scenes=tuple(s.strip() for s in self.scenes),
             params=params,
         )
 

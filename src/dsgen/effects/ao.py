@@ -9,6 +9,7 @@ import numpy as np
 from dsgen.effects.base import EffectSpec
 
 MAX_SPP_PER_CALL = 256
+WEIGHTINGS = ("cosine", "uniform")
 
 
 @dataclass(frozen=True)
@@ -17,6 +18,14 @@ class AOParams:
     """Occluders farther than this along a ray do not count, metres (world space)."""
     weighting: str = "cosine"
     """'cosine' (cosine-weighted AO) or 'uniform' (fraction of unblocked directions)."""
+
+    def __post_init__(self):
+        if not self.radius > 0:
+            raise ValueError(f"--ao-radius must be > 0, got {self.radius}")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(
+                f"unknown weighting {self.weighting!r}; known: {', '.join(WEIGHTINGS)}"
+            )
 
 
 def make_reference(params: AOParams):

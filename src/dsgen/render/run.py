@@ -35,6 +35,7 @@ def render_dataset(
     all_tasks = plan(cfg, recipes)
     todo = [t for t in (tasks or all_tasks) if not (out / t.shard).exists()]
     renderer = Renderer(cfg, variant)
+    renderer.load_scenes({t.scene for t in todo})
     save_config(out, cfg)
     total = sum(t.count for t in all_tasks)
     with Progress(

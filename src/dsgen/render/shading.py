@@ -38,5 +38,5 @@ def direct_light(
     lit = active & (cos > 0)
     lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), lit)
     f, fd = phong(hit, n, wi, wo)
-    scale = dr.select(lit, cos / dist2, 0.0) * intensity
-    return f * scale, fd * scale
+    scale = cos / dist2 * intensity
+    return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)

@@ -19,6 +19,7 @@ from dsgen.render.materials import MaterialTable, TexturePool
 from dsgen.sample import Sample, stored_attributes
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
+from dsgen.scene.model import Scene
 from dsgen.schema import REFERENCES
 from dsgen.storage.shards import ShardWriter
 from dsgen.views import SurfaceSampler, ViewConfig, sample_view
@@ -43,11 +44,19 @@ class Renderer:
         self.ref = REFERENCES[self.spec.reference]
         self.render_seconds = 0.0
         """Seconds spent inside Mitsuba calls (probe rays, attribute pass, reference)."""
+        self._scenes: dict[str, Scene] = {}
         self._loaded: tuple[str, RenderScene, SurfaceSampler] | None = None
 
+    def load_scenes(self, names: set[str]) -> None:
+        """Load (and so check) the scenes named, before anything is rendered or written."""
+        for name in sorted(names - self._scenes.keys()):
+            self._scenes[name] = recipes.load(self.recipes[name])
+
     def scene(self, name: str) -> tuple[RenderScene, SurfaceSampler]:
+        """The renderer's copy of a scene; only the one rendered last stays loaded."""
         if self._loaded is None or self._loaded[0] != name:
-            scene = recipes.load(self.recipes[name])
+            self.load_scenes({name})
+            scene = self._scenes[name]
             self._loaded = (name, RenderScene(scene), SurfaceSampler(scene))
         return self._loaded[1], self._loaded[2]
 

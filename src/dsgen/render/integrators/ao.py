@@ -17,7 +17,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-WEIGHTINGS = ("cosine", "uniform")
+from dsgen.effects.ao import WEIGHTINGS
 
 
 class AOIntegrator(mi.SamplingIntegrator):

@@ -1,0 +1,241 @@
+"""The command line end to end on tiny renders: outputs, determinism, resume, every bad input."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from typer.testing import CliRunner
+
+from dsgen import sample
+from dsgen.cli import app
+from dsgen.storage.shards import read_samples
+
+TINY = ["--res", "16", "--spp", "4", "--test-spp", "8", "--shard-size", "2"]
+
+
+@pytest.fixture(scope="module")
+def recipes(tmp_path_factory) -> dict[str, Path]:
+    """Small user recipes: a train and a test scene from mesh files, and broken ones."""
+    d = tmp_path_factory.mktemp("recipes")
+    floor = trimesh.creation.box((6, 0.2, 6))
+    floor.apply_translation([0, -0.1, 0])
+    floor.export(d / "floor.obj")
+    ball = trimesh.creation.icosphere(2, 0.6)
+    ball.apply_translation([0.5, 0.6, 0])
+    ball.export(d / "ball.ply")
+    crate = trimesh.creation.box((1, 1, 1))
+    crate.apply_translation([-1, 0.5, 0.5])
+    crate.export(d / "crate.stl")
+    (d / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    (d / "nan.obj").write_text("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")
+    (d / "broken.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+
+    def recipe(name, split, meshes):
+        lines = [f'name = "{name}"', f'split = "{split}"']
+        for m in meshes:
+            lines += ["[[mesh]]", f'path = "{m}"']
+        path = d / f"{name}.toml"
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+    return {
+        "train": recipe("yard", "train", ["floor.obj", "ball.ply"]),
+        "test": recipe("depot", "test", ["floor.obj", "crate.stl"]),
+        "empty": recipe("empty", "train", ["points.obj"]),
+        "nan": recipe("nanscene", "train", ["floor.obj", "nan.obj"]),
+        "missing": recipe("missing", "train", ["nothere.obj"]),
+        "broken": recipe("broken", "train", ["broken.ply"]),
+    }
+
+
+def run(*args: str):
+    return CliRunner().invoke(app, list(args))
+
+
+def render(out: Path, recipes, *extra: str):
+    scenes = f"{recipes['train']},{recipes['test']}"
+    return run("render", "--effect", "ao", "--views", "5", "--test-views", "2",
+               "--scenes", scenes, "--out", str(out), *TINY, *extra)
+
+
+def members_by_key(out: Path) -> dict[str, dict[str, bytes]]:
+    return {k: m for p in sorted(out.rglob("*.tar")) for k, m in read_samples(p)}
+
+
+def without_timing(j: bytes) -> dict:
+    d = json.loads(j)
+    d.pop("timing")
+    return d
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory, recipes, mi) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "ao"
+    result = render(out, recipes, "--attributes", "all")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_render_writes_the_layout(dataset):
+    meta = json.loads((dataset / "dataset.json").read_text())
+    assert meta["complete"] and meta["effect"] == "ao"
+    # 5 views per train scene, val fraction 0.1 -> round(0.5) = 0 val; 2 test views.
+    assert meta["samples"] == {"train": 5, "val": 0, "test": 2}
+    assert sorted(p.relative_to(dataset).as_posix() for p in dataset.rglob("*.tar")) == [
+        "test/depot-000000.tar", "train/yard-000000.tar", "train/yard-000002.tar",
+        "train/yard-000004.tar",
+    ]
+    for shard in meta["shards"]:
+        assert hashlib.sha256((dataset / shard["path"]).read_bytes()).hexdigest() == shard["sha256"]
+    assert meta["versions"]["variant"] in ("llvm_ad_rgb", "cuda_ad_rgb")
+    assert meta["attributes"]["Ps"] == ["Ps.X", "Ps.Y", "Ps.Z"]
+
+
+def test_sample_json_holds_provenance_and_intrinsics(dataset):
+    for key, m in members_by_key(dataset).items():
+        attrs, ref, info = sample.decode(m)
+        assert info["scene"] in ("yard", "depot") and key == f"{info['scene']}-{info['view']:06d}"
+        assert info["spp"] == (8 if info["split"] == "test" else 4)
+        assert info["effect_params"] == {"radius": 1.0, "weighting": "cosine"}
+        assert set(info["timing"]) == {"view_s", "attributes_s", "reference_s"}
+        cam = info["camera"]
+        K, to_world = np.array(cam["K"]), np.array(cam["to_world"])
+        assert cam["width"] == cam["height"] == 16 and cam["fov_deg"] == 50.0
+        m_ = attrs["mask"][..., 0] > 0
+        rows, cols = np.nonzero(m_)
+        Ps = attrs["Ps"][m_].astype(np.float64)
+        uv = (Ps @ K.T)[:, :2] / Ps[:, 2:3]
+        # Half floats hold Ps to about 1e-3 relative: the projection stays within its pixel.
+        assert np.all(np.abs(uv - np.stack([cols + 0.5, rows + 0.5], 1)) < 0.05)
+        assert np.allclose(to_world[3], [0, 0, 0, 1])
+        assert ref.shape == (16, 16, 1) and 0 <= ref.min() and ref.max() <= 1
+
+
+def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
+    """A second render in a fresh process with one thread gives identical EXR bytes."""
+    out = tmp_path / "again"
+    scenes = f"{recipes['train']},{recipes['test']}"
+    cmd = [sys.executable, "-m", "dsgen.cli", "render", "--effect", "ao", "--views", "5",
+           "--test-views", "2", "--scenes", scenes, "--out", str(out), "--attributes", "all",
+           "--threads", "1", *TINY]
+    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "COLUMNS": "80"})
+    a, b = members_by_key(dataset), members_by_key(out)
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key]["attrs.exr"] == b[key]["attrs.exr"], key
+        assert a[key]["ref.exr"] == b[key]["ref.exr"], key
+        assert without_timing(a[key]["json"]) == without_timing(b[key]["json"])
+
+
+def test_different_views_have_different_cameras(dataset):
+    cams = [json.loads(m["json"])["camera"]["to_world"] for m in members_by_key(dataset).values()]
+    assert len({json.dumps(c) for c in cams}) == len(cams)
+
+
+def test_resume_renders_only_missing_shards(recipes, tmp_path):
+    out = tmp_path / "resume"
+    assert render(out, recipes).exit_code == 0
+    victim = out / "train" / "yard-000002.tar"
+    keep = out / "train" / "yard-000000.tar"
+    before, stamp = dict(read_samples(victim)), keep.stat().st_mtime_ns
+    victim.unlink()
+    victim.with_name(victim.name + ".tmp").write_bytes(b"half-written by a killed run")
+    result = render(out, recipes)
+    assert result.exit_code == 0, result.output
+    assert keep.stat().st_mtime_ns == stamp  # complete shards are not touched
+    after = dict(read_samples(victim))
+    assert after.keys() == before.keys() == {"yard-000002", "yard-000003"}
+    for key in after:
+        assert after[key]["attrs.exr"] == before[key]["attrs.exr"]
+        assert after[key]["ref.exr"] == before[key]["ref.exr"]
+    assert not list(out.rglob("*.tmp"))
+    assert json.loads((out / "dataset.json").read_text())["complete"]
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--effect", "dfo"], "unknown effect 'dfo'; known: ao"),
+        (["--scenes", "atlantis"], "unknown scene 'atlantis'; known: train, test, all"),
+        (["--views", "0"], "--views must be >= 1, got 0"),
+        (["--spp", "0"], "--spp must be >= 1, got 0"),
+        (["--test-spp", "-3"], "--test-spp must be >= 1, got -3"),
+        (["--res", "4"], "--res must be >= 8, got 4"),
+        (["--val-fraction", "1.5"], "--val-fraction must be in [0, 1), got 1.5"),
+        (["--ao-weighting", "gauss"], "unknown weighting 'gauss'; known: cosine, uniform"),
+        (["--ao-radius", "-1"], "--ao-radius must be > 0, got -1.0"),
+        (["--variant", "scalar_spectral"], "unknown variant 'scalar_spectral'"),
+        (["--attributes", "Ps,Qs"], "unknown attribute 'Qs'"),
+    ],
+)
+def test_bad_values_fail_with_one_line(recipes, tmp_path, args, message):
+    base = {"--effect": "ao", "--views": "3", "--scenes": str(recipes["train"]),
+            "--out": str(tmp_path / "o")}
+    for k, v in zip(args[::2], args[1::2]):
+        base[k] = v
+    result = run("render", *[x for kv in base.items() for x in kv], "--res", base.get("--res", "16"))
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "dataset.json").exists()
+
+
+@pytest.mark.parametrize(
+    "which, message",
+    [
+        ("empty", "holds no triangle meshes"),
+        ("nan", "has 1 non-finite vertices"),
+        ("missing", "cannot read mesh"),
+        ("broken", "cannot read mesh"),
+    ],
+)
+def test_bad_meshes_fail_with_one_line(recipes, tmp_path, which, message, mi):
+    result = run("render", "--effect", "ao", "--views", "2", "--scenes", str(recipes[which]),
+                 "--out", str(tmp_path / "o"), *TINY)
+    assert result.exit_code == 2, result.output
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_output_path_that_is_a_file(recipes, tmp_path):
+    f = tmp_path / "file.txt"
+    f.write_text("keep me")
+    result = run("render", "--effect", "ao", "--scenes", str(recipes["train"]), "--out", str(f))
+    assert result.exit_code == 2 and "is a file" in result.output
+    assert f.read_text() == "keep me"
+
+
+def test_a_different_render_into_existing_data_is_refused(dataset, recipes):
+    before = snapshot(dataset)
+    result = render(dataset, recipes, "--attributes", "all", "--seed", "5")
+    assert result.exit_code == 2 and "holds a different render (differs in: seed)" in result.output
+    assert snapshot(dataset) == before
+
+
+def test_preview_writes_contact_sheets(dataset, tmp_path):
+    from PIL import Image
+
+    result = run("preview", str(dataset), "--n", "3", "--out", str(tmp_path / "pv"))
+    assert result.exit_code == 0, result.output
+    train = Image.open(tmp_path / "pv" / "train.png")
+    # 13 stored buffers (12 attributes + AO) in columns, 3 samples in rows.
+    assert train.width == 13 * 160 and train.height == 3 * (160 + 28)
+    px = np.asarray(train)
+    assert px.std() > 10  # real pictures, not a blank sheet
+    assert (tmp_path / "pv" / "test.png").exists()
+
+
+def test_preview_of_a_folder_without_data_set(tmp_path):
+    result = run("preview", str(tmp_path))
+    assert result.exit_code == 2 and "is not a dsgen data set" in result.output
