@@ -62,11 +62,17 @@ def render(
         check_out(out)
         backend.variant(variant)
         backend.set_threads(threads)
-        meta = render_dataset(cfg, out, variant)
+        report = render_dataset(cfg, out, variant)
     except (ValueError, RuntimeError) as e:
         _fail(e)
+    meta = report.manifest
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")
+    if report.views:
+        typer.echo(
+            f"rendered {report.views} views in {report.wall_s:.1f} s "
+            f"({report.views / report.wall_s:.2f} views/s, {report.mitsuba_s:.1f} s in Mitsuba)"
+        )
 
 
 @app.command()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from rich.progress import (
@@ -10,6 +12,18 @@ from rich.progress import (
 
 from dsgen.plan import RenderConfig, Task, plan, resolve_scenes, save_config
 from dsgen.storage import manifest
+
+
+@dataclass(frozen=True)
+class RenderReport:
+    """What one `render_dataset` call did."""
+
+    manifest: dict
+    views: int
+    """Views rendered by this call (skipped shards not counted)."""
+    wall_s: float
+    mitsuba_s: float
+    """Seconds inside Mitsuba calls: probe rays, attribute pass, reference."""
 
 
 def check_out(out: Path) -> None:
@@ -21,13 +35,14 @@ def check_out(out: Path) -> None:
 def render_dataset(
     cfg: RenderConfig, out: Path, variant: str | None = None, show_progress: bool = True,
     tasks: list[Task] | None = None,
-) -> dict:
-    """Render every task (or `tasks`) of `cfg` into `out`, skipping complete shards; the manifest."""
+) -> RenderReport:
+    """Render every task (or `tasks`) of `cfg` into `out`, skipping complete shards."""
     import mitsuba as mi
 
     from dsgen import __version__
     from dsgen.render.worker import Renderer
 
+    start = time.perf_counter()
     out = Path(out)
     check_out(out)
     cfg = cfg.resolved()
@@ -57,7 +72,7 @@ def render_dataset(
     for r in recipes:
         for split in (("test",) if r.split == "test" else ("train", "val")):
             splits.setdefault(split, []).append(r.name)
-    return manifest.write(
+    meta = manifest.write(
         out,
         config=cfg.to_json(),
         attributes=renderer.attrs,
@@ -65,4 +80,7 @@ def render_dataset(
         scenes=splits,
         shards=[t.shard for t in all_tasks],
         versions={"dsgen": __version__, "mitsuba": mi.__version__, "variant": renderer.variant},
+    )
+    return RenderReport(
+        meta, sum(t.count for t in todo), time.perf_counter() - start, renderer.render_seconds
     )

@@ -1,0 +1,87 @@
+"""View sampling and cameras: determinism from (seed, scene, index), conventions, materials."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dsgen.camera import Camera, look_at, pixel_rays, project
+from dsgen.views import SurfaceSampler, ViewConfig, sample_material, sample_view, view_rng
+from tests.conftest import floor_and_wall
+
+
+def always_fine(camera):
+    return 1.0, 0.0
+
+
+def test_look_at_is_opencv_and_right_handed():
+    m = look_at([0, 0, 0], [0, 0, -1])
+    np.testing.assert_allclose(m[:3, 0], [1, 0, 0])  # x right
+    np.testing.assert_allclose(m[:3, 1], [0, -1, 0])  # y down
+    np.testing.assert_allclose(m[:3, 2], [0, 0, -1])  # z forward
+    assert np.isclose(np.linalg.det(m[:3, :3]), 1.0)
+    with pytest.raises(ValueError, match="parallel to the view direction"):
+        look_at([0, 0, 0], [0, 5, 0])
+
+
+def test_intrinsics_project_pixel_rays_back_to_pixel_centres():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        cam = Camera(look_at(rng.normal(size=3), rng.normal(size=3)), rng.uniform(20, 100), 37, 23)
+        d, o = pixel_rays(cam)
+        Ps = (d * rng.uniform(0.5, 50, (len(d), 1))) @ cam.rotation  # world dir -> camera space
+        uv = project(cam.K, Ps)
+        col, row = np.meshgrid(np.arange(37) + 0.5, np.arange(23) + 0.5)
+        np.testing.assert_allclose(uv, np.stack([col.ravel(), row.ravel()], 1), atol=1e-9)
+        # The horizontal field of view spans the image width.
+        edge = np.array([np.tan(np.radians(cam.fov_deg) / 2), 0, 1])
+        np.testing.assert_allclose(project(cam.K, edge)[0], 37)
+
+
+def test_views_are_a_function_of_seed_scene_and_index():
+    scene = floor_and_wall(1.0)
+    targets = SurfaceSampler(scene)
+    cfg = ViewConfig(width=16, height=16, textures=4)
+    a = sample_view(scene, 7, 0, cfg, always_fine, targets)
+    b = sample_view(scene, 7, 0, cfg, always_fine, targets)
+    np.testing.assert_array_equal(a.camera.to_world, b.camera.to_world)
+    assert a.materials == b.materials and a.light == b.light and a.seed == b.seed
+    c = sample_view(scene, 8, 0, cfg, always_fine, targets)
+    d = sample_view(scene, 7, 1, cfg, always_fine, targets)
+    assert not np.array_equal(a.camera.to_world, c.camera.to_world)
+    assert not np.array_equal(a.camera.to_world, d.camera.to_world)
+
+
+def test_rejected_views_are_retried_and_counted():
+    scene = floor_and_wall(1.0)
+    calls = []
+
+    def picky(camera):
+        calls.append(camera)
+        return (0.1, 0.0) if len(calls) < 4 else (0.9, 0.0)
+
+    view = sample_view(scene, 0, 0, ViewConfig(), picky, SurfaceSampler(scene))
+    assert view.tries >= 4 and len(calls) == 4
+    with pytest.raises(RuntimeError, match="no view with coverage >= 0.6 in 5 tries"):
+        sample_view(scene, 0, 0, ViewConfig(max_tries=5), lambda c: (0.0, 0.0), SurfaceSampler(scene))
+
+
+def test_cameras_look_at_the_scene_from_inside_its_box():
+    scene = floor_and_wall(1.0)
+    targets = SurfaceSampler(scene)
+    for i in range(20):
+        v = sample_view(scene, i, 0, ViewConfig(), always_fine, targets)
+        lo, hi = scene.bounds
+        assert np.all(v.camera.origin >= lo) and np.all(v.camera.origin <= hi)
+        assert v.camera.fov_deg == 50.0
+
+
+def test_sampled_materials_conserve_energy():
+    rng = view_rng(0, "x", 0)
+    cfg = ViewConfig(textures=10, texture_prob=0.5)
+    mats = [sample_material(rng, cfg) for _ in range(500)]
+    total = np.array([np.add(m.rdiff, m.rspec) for m in mats])
+    assert total.max() <= 1.0 and min(m.rgloss for m in mats) >= 1
+    textured = np.mean([m.texture >= 0 for m in mats])
+    assert 0.4 < textured < 0.6 and max(m.texture for m in mats) < 10
+    assert all(min(m.rscatt) > 0 for m in mats)
