@@ -48,8 +48,10 @@ def main() -> None:
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
     print(f"# dsgen AO benchmark  {time.strftime('%Y-%m-%d')}  {platform.node()}")
-    print(f"# {platform.processor() or platform.machine()}, {dr.thread_count()} threads, {variant}, "
-          f"mitsuba {mi.__version__}, python {sys.version.split()[0]}")
+    print(
+        f"# {platform.processor() or platform.machine()}, {dr.thread_count()} threads, {variant}, "
+        f"mitsuba {mi.__version__}, python {sys.version.split()[0]}"
+    )
     scene = recipe.load(resolve_scenes((SCENE,))[0])
     rs = RenderScene(scene)
     pool = textures.pool()
@@ -75,7 +77,9 @@ def main() -> None:
         R = mi.Matrix3f(cam.rotation.astype(np.float32))
         ray = mi.Ray3f(mi.Point3f(*map(float, cam.origin)), dr.normalize(R @ d_cam))
         si = rs.mi_scene.ray_intersect(ray)
-        d = mi.Frame3f(si.sh_frame.n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
+        d = mi.Frame3f(si.sh_frame.n).to_world(
+            mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
+        )
         occ = si.spawn_ray(d)
         occ.maxt = 1.0
         hit = rs.mi_scene.ray_test(occ, si.is_valid())
@@ -106,12 +110,22 @@ def main() -> None:
     print("\n## 3. dsgen render --effect ao (2 train scenes, 64 spp)")
     for res, views in ((256, 24), (512, 8)):
         with tempfile.TemporaryDirectory() as tmp:
-            cfg_r = RenderConfig(effect="ao", scenes=(SCENE, "nave"), views=views, test_views=0,
-                                 val_fraction=0.0, res=res, spp=64, shard_size=views)
+            cfg_r = RenderConfig(
+                effect="ao",
+                scenes=(SCENE, "nave"),
+                views=views,
+                test_views=0,
+                val_fraction=0.0,
+                res=res,
+                spp=64,
+                shard_size=views,
+            )
             r = render_dataset(cfg_r, Path(tmp) / "ds", show_progress=False)
-            print(f"{res}x{res}: {r.views} views in {r.wall_s:6.2f} s = {r.views / r.wall_s:5.2f} "
-                  f"views/s; inside Mitsuba {r.mitsuba_s:6.2f} s; "
-                  f"overhead wall/Mitsuba = {r.wall_s / r.mitsuba_s:4.2f}")
+            print(
+                f"{res}x{res}: {r.views} views in {r.wall_s:6.2f} s = {r.views / r.wall_s:5.2f} "
+                f"views/s; inside Mitsuba {r.mitsuba_s:6.2f} s; "
+                f"overhead wall/Mitsuba = {r.wall_s / r.mitsuba_s:4.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -86,7 +86,9 @@ def test_error_falls_like_one_over_sqrt_spp(mi):
     expected = np.array([ao_closed_form(d_wall - xi, 1.0, "cosine") for xi in x])[None, :]
     rmse = {}
     for spp in (4, 64):
-        img = mi.render(rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=spp, seed=7)
+        img = mi.render(
+            rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=spp, seed=7
+        )
         rmse[spp] = np.sqrt(np.mean((np.array(img)[..., 0] - expected) ** 2))
     assert 3.5 < rmse[4] / rmse[64] < 4.5, rmse
 
@@ -109,7 +111,11 @@ def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 1.0}},
         }
     scene = mi.load_dict(
-        {"type": "scene", **shapes, "sky": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}
+        {
+            "type": "scene",
+            **shapes,
+            "sky": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
+        }
     )
     cam = Camera(look_at([-1.5, 1.5, 1.0], [0.2, 0.3, 0.0]), 50.0, 32, 32)
     spp = 512

@@ -1,4 +1,4 @@
-"""Attribute pass: exact values on analytic scenes, invariants on built-in scenes, Mitsuba agreement."""
+"""Attribute pass: exact values on analytic scenes, invariants, agreement with Mitsuba."""
 
 from __future__ import annotations
 
@@ -20,15 +20,20 @@ def attributes_of(scene: Scene, camera: Camera, light: PointLight, materials=Non
 
     rs = RenderScene(scene)
     mats = materials or [GREY] * len(scene.objects)
-    table = MaterialTable(mats, rs.origins, TexturePool(np.zeros((0, 1, 1, 3), np.float32) if pool is None else pool))
+    table = MaterialTable(
+        mats, rs.origins, TexturePool(np.zeros((0, 1, 1, 3), np.float32) if pool is None else pool)
+    )
     return render_attributes(rs, camera, light, table)
 
 
 def sphere_scene() -> Scene:
     s = trimesh.creation.icosphere(4, 1.0)
     s.apply_translation([0, 1, 0])
-    return Scene("sphere", "train", [box((20, 1, 20), (0, -0.5, 0), "floor"),
-                                     SceneObject("ball", s.vertices, s.faces)])
+    return Scene(
+        "sphere",
+        "train",
+        [box((20, 1, 20), (0, -0.5, 0), "floor"), SceneObject("ball", s.vertices, s.faces)],
+    )
 
 
 def check_invariants(a: dict, camera: Camera) -> None:
@@ -48,7 +53,9 @@ def check_invariants(a: dict, camera: Camera) -> None:
     assert np.all(a["Ds"][m] > 0)
     world = Ps @ camera.rotation.T + camera.origin
     to_cam = camera.origin - world
-    np.testing.assert_allclose(Cw, to_cam / np.linalg.norm(to_cam, axis=1, keepdims=True), atol=1e-4)
+    np.testing.assert_allclose(
+        Cw, to_cam / np.linalg.norm(to_cam, axis=1, keepdims=True), atol=1e-4
+    )
     assert np.all(np.sum(Ns * Ps, axis=1) < 0)  # normals face the camera
     for name, v in a.items():
         if name != "mask":
@@ -120,8 +127,11 @@ def test_direct_light_matches_phong_closed_form(mi):
 
 def test_hard_shadow_behind_occluder(mi):
     """A light straight above a box: the floor right next to it is lit, under its shadow is not."""
-    scene = Scene("shadow", "train", [box((20, 1, 20), (0, -0.5, 0), "floor"),
-                                      box((1, 0.2, 1), (0, 1.0, 0), "roof")])
+    scene = Scene(
+        "shadow",
+        "train",
+        [box((20, 1, 20), (0, -0.5, 0), "floor"), box((1, 0.2, 1), (0, 1.0, 0), "roof")],
+    )
     cam = Camera(look_at([0, 0.5, 3], [0, 0, 0]), 50.0, 64, 64)
     a = attributes_of(scene, cam, PointLight((0, 3, 0), (10, 10, 10)), [GREY, GREY])
     m = a["mask"][..., 0] > 0

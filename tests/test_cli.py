@@ -62,8 +62,21 @@ def run(*args: str):
 
 def render(out: Path, recipes, *extra: str):
     scenes = f"{recipes['train']},{recipes['test']}"
-    return run("render", "--effect", "ao", "--views", "5", "--test-views", "2",
-               "--scenes", scenes, "--out", str(out), *TINY, *extra)
+    return run(
+        "render",
+        "--effect",
+        "ao",
+        "--views",
+        "5",
+        "--test-views",
+        "2",
+        "--scenes",
+        scenes,
+        "--out",
+        str(out),
+        *TINY,
+        *extra,
+    )
 
 
 def members_by_key(out: Path) -> dict[str, dict[str, bytes]]:
@@ -90,7 +103,9 @@ def test_render_writes_the_layout(dataset):
     # 5 views per train scene, val fraction 0.1 -> round(0.5) = 0 val; 2 test views.
     assert meta["samples"] == {"train": 5, "val": 0, "test": 2}
     assert sorted(p.relative_to(dataset).as_posix() for p in dataset.rglob("*.tar")) == [
-        "test/depot-000000.tar", "train/yard-000000.tar", "train/yard-000002.tar",
+        "test/depot-000000.tar",
+        "train/yard-000000.tar",
+        "train/yard-000002.tar",
         "train/yard-000004.tar",
     ]
     for shard in meta["shards"]:
@@ -123,9 +138,27 @@ def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
     """A second render in a fresh process with one thread gives identical EXR bytes."""
     out = tmp_path / "again"
     scenes = f"{recipes['train']},{recipes['test']}"
-    cmd = [sys.executable, "-m", "dsgen.cli", "render", "--effect", "ao", "--views", "5",
-           "--test-views", "2", "--scenes", scenes, "--out", str(out), "--attributes", "all",
-           "--threads", "1", *TINY]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dsgen.cli",
+        "render",
+        "--effect",
+        "ao",
+        "--views",
+        "5",
+        "--test-views",
+        "2",
+        "--scenes",
+        scenes,
+        "--out",
+        str(out),
+        "--attributes",
+        "all",
+        "--threads",
+        "1",
+        *TINY,
+    ]
     subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "COLUMNS": "80"})
     a, b = members_by_key(dataset), members_by_key(out)
     assert a.keys() == b.keys()
@@ -181,11 +214,17 @@ def snapshot(folder: Path) -> dict[str, bytes]:
     ],
 )
 def test_bad_values_fail_with_one_line(recipes, tmp_path, args, message):
-    base = {"--effect": "ao", "--views": "3", "--scenes": str(recipes["train"]),
-            "--out": str(tmp_path / "o")}
-    for k, v in zip(args[::2], args[1::2]):
+    base = {
+        "--effect": "ao",
+        "--views": "3",
+        "--scenes": str(recipes["train"]),
+        "--out": str(tmp_path / "o"),
+    }
+    for k, v in zip(args[::2], args[1::2], strict=True):
         base[k] = v
-    result = run("render", *[x for kv in base.items() for x in kv], "--res", base.get("--res", "16"))
+    result = run(
+        "render", *[x for kv in base.items() for x in kv], "--res", base.get("--res", "16")
+    )
     assert result.exit_code == 2, result.output
     assert message in result.output
     assert len(result.output.strip().splitlines()) == 1
@@ -202,8 +241,18 @@ def test_bad_values_fail_with_one_line(recipes, tmp_path, args, message):
     ],
 )
 def test_bad_meshes_fail_with_one_line(recipes, tmp_path, which, message, mi):
-    result = run("render", "--effect", "ao", "--views", "2", "--scenes", str(recipes[which]),
-                 "--out", str(tmp_path / "o"), *TINY)
+    result = run(
+        "render",
+        "--effect",
+        "ao",
+        "--views",
+        "2",
+        "--scenes",
+        str(recipes[which]),
+        "--out",
+        str(tmp_path / "o"),
+        *TINY,
+    )
     assert result.exit_code == 2, result.output
     assert message in result.output and len(result.output.strip().splitlines()) == 1
 

@@ -17,7 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def random_buffers(rng, h=7, w=5):
-    return {b.name: rng.normal(size=(h, w, b.channels)).astype(np.float32) for b in ATTRIBUTES.values()}
+    return {
+        b.name: rng.normal(size=(h, w, b.channels)).astype(np.float32) for b in ATTRIBUTES.values()
+    }
 
 
 def test_exr_round_trip_keeps_channels_and_half_precision():
@@ -59,7 +61,9 @@ def test_split_channels_is_inverse_of_stacking():
 
 def test_schema_is_the_only_list_of_channel_names():
     """No module but schema.py spells an EXR channel name like 'Ps.X' or 'Rdiff.R'."""
-    names = {c for b in (*ATTRIBUTES.values(), *REFERENCES.values()) for c in b.exr_channels if "." in c}
+    names = {
+        c for b in (*ATTRIBUTES.values(), *REFERENCES.values()) for c in b.exr_channels if "." in c
+    }
     pattern = re.compile("|".join(re.escape(f'"{n}"') for n in names))
     offenders = [
         str(p.relative_to(ROOT))
@@ -83,7 +87,10 @@ def test_shard_is_renamed_only_when_complete(tmp_path):
     assert [k for k, _ in read_samples(path)] == ["s-000000", "s-000001"]
     with tarfile.open(path) as tar:
         assert tar.getnames() == [
-            "s-000000.attrs.exr", "s-000000.json", "s-000001.attrs.exr", "s-000001.json"
+            "s-000000.attrs.exr",
+            "s-000000.json",
+            "s-000001.attrs.exr",
+            "s-000001.json",
         ]
 
 

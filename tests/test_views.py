@@ -63,7 +63,9 @@ def test_rejected_views_are_retried_and_counted():
     view = sample_view(scene, 0, 0, ViewConfig(), picky, SurfaceSampler(scene))
     assert view.tries >= 4 and len(calls) == 4
     with pytest.raises(RuntimeError, match="no view with coverage >= 0.6 in 5 tries"):
-        sample_view(scene, 0, 0, ViewConfig(max_tries=5), lambda c: (0.0, 0.0), SurfaceSampler(scene))
+        sample_view(
+            scene, 0, 0, ViewConfig(max_tries=5), lambda c: (0.0, 0.0), SurfaceSampler(scene)
+        )
 
 
 def test_cameras_look_at_the_scene_from_inside_its_box():

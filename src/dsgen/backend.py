@@ -62,7 +62,9 @@ def variant(requested: str | None = None) -> str:
         raise BackendError(f"unknown variant {requested!r}; known: {', '.join(VARIANTS)}")
     if _chosen is not None:
         if requested and requested != _chosen:
-            raise BackendError(f"variant already set to {_chosen!r}, cannot switch to {requested!r}")
+            raise BackendError(
+                f"variant already set to {_chosen!r}, cannot switch to {requested!r}"
+            )
         return _chosen
     import mitsuba as mi
 

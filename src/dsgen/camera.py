@@ -93,6 +93,6 @@ def pixel_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
 
 
 def project(K: np.ndarray, Ps: np.ndarray) -> np.ndarray:
-    """Pixel coordinates (..., 2) (col, row with centres at +0.5) of camera-space points (..., 3)."""
+    """Pixel coordinates (..., 2) (col, row; centres at +0.5) of camera-space points (..., 3)."""
     q = Ps @ K.T
     return q[..., :2] / q[..., 2:3]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -21,28 +22,40 @@ def _fail(e: Exception) -> None:
     raise typer.Exit(2)
 
 
+def _opt(help: str, **kw):
+    return typer.Option(help=help, **kw)
+
+
 @app.command()
 def render(
-    effect: str = typer.Option(..., help="Effect to render: ao."),
-    out: Path = typer.Option(..., help="Data set folder (created; an existing one is resumed)."),
-    views: int = typer.Option(1000, help="Base views per train scene (train + val)."),
-    test_views: int = typer.Option(250, help="Base views per test scene."),
-    scenes: str = typer.Option("all", help="Comma-separated: built-in names, train, test, all, recipe paths."),
-    res: int = typer.Option(None, help="Image size in pixels (square) [default: the effect's, ao: 512]."),
-    spp: int = typer.Option(None, help="Reference spp, train and val [default: the effect's, ao: 64]."),
-    test_spp: int = typer.Option(None, help="Reference spp, test [default: the effect's, ao: 1024]."),
-    val_fraction: float = typer.Option(0.1, help="Fraction of each train scene's views kept for val."),
-    seed: int = typer.Option(0, help="Data set seed; views derive from (seed, scene, view index)."),
-    shard_size: int = typer.Option(100, help="Views per shard."),
-    attributes: str = typer.Option("inputs", help="Stored buffers: inputs (Table 1 + mask), all, or a list."),
-    fov: float = typer.Option(50.0, help="Horizontal field of view of sampled cameras, degrees."),
-    texture_prob: float = typer.Option(0.5, help="Chance an object gets a texture from the pool."),
-    textures: list[Path] = typer.Option([], help="Image folder added to the texture pool (repeatable)."),
-    min_coverage: float = typer.Option(0.6, help="Reject views with fewer surface pixels than this."),
-    ao_radius: float = typer.Option(1.0, help="AO: world-space radius, metres."),
-    ao_weighting: str = typer.Option("cosine", help="AO: cosine or uniform."),
-    variant: str = typer.Option(None, help="Mitsuba variant (default: cuda_ad_rgb if a GPU works, else llvm_ad_rgb)."),
-    threads: int = typer.Option(0, help="Renderer threads (0: all cores)."),
+    effect: Annotated[str, _opt("Effect to render: ao.")],
+    out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
+    views: Annotated[int, _opt("Base views per train scene (train + val).")] = 1000,
+    test_views: Annotated[int, _opt("Base views per test scene.")] = 250,
+    scenes: Annotated[str, _opt("Comma-separated: built-in names, train, test, all, recipes.")] = (
+        "all"
+    ),
+    res: Annotated[int | None, _opt("Square image size (default: the effect's, ao 512).")] = None,
+    spp: Annotated[int | None, _opt("Reference spp, train and val (default: ao 64).")] = None,
+    test_spp: Annotated[int | None, _opt("Reference spp, test (default: ao 1024).")] = None,
+    val_fraction: Annotated[float, _opt("Share of each train scene's views kept for val.")] = 0.1,
+    seed: Annotated[int, _opt("Data set seed; views derive from (seed, scene, view).")] = 0,
+    shard_size: Annotated[int, _opt("Views per shard.")] = 100,
+    attributes: Annotated[str, _opt("Stored buffers: inputs (Table 1 + mask), all, or a list.")] = (
+        "inputs"
+    ),
+    fov: Annotated[float, _opt("Horizontal field of view of sampled cameras, degrees.")] = 50.0,
+    texture_prob: Annotated[float, _opt("Chance an object gets a texture from the pool.")] = 0.5,
+    textures: Annotated[
+        list[Path] | None, _opt("Image folder added to the texture pool (repeatable).")
+    ] = None,
+    min_coverage: Annotated[float, _opt("Reject views with fewer surface pixels than this.")] = 0.6,
+    ao_radius: Annotated[float, _opt("AO: world-space radius, metres.")] = 1.0,
+    ao_weighting: Annotated[str, _opt("AO: cosine or uniform.")] = "cosine",
+    variant: Annotated[
+        str | None, _opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
+    ] = None,
+    threads: Annotated[int, _opt("Renderer threads (0: all cores).")] = 0,
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
@@ -50,10 +63,22 @@ def render(
 
     params = {"ao": {"radius": ao_radius, "weighting": ao_weighting}}.get(effect, {})
     cfg = RenderConfig(
-        effect=effect, scenes=tuple(scenes.split(",")), views=views, test_views=test_views,
-        val_fraction=val_fraction, res=res, spp=spp, test_spp=test_spp, seed=seed,
-        shard_size=shard_size, attributes=attributes, fov=fov, texture_prob=texture_prob,
-        texture_dirs=tuple(str(t) for t in textures), min_coverage=min_coverage, params=params,
+        effect=effect,
+        scenes=tuple(scenes.split(",")),
+        views=views,
+        test_views=test_views,
+        val_fraction=val_fraction,
+        res=res,
+        spp=spp,
+        test_spp=test_spp,
+        seed=seed,
+        shard_size=shard_size,
+        attributes=attributes,
+        fov=fov,
+        texture_prob=texture_prob,
+        texture_dirs=tuple(str(t) for t in textures or ()),
+        min_coverage=min_coverage,
+        params=params,
     )
     try:
         cfg.resolved()
@@ -77,9 +102,11 @@ def render(
 
 @app.command()
 def preview(
-    dataset: Path = typer.Argument(..., help="A data set folder."),
-    n: int = typer.Option(8, help="Samples per split."),
-    out: Path = typer.Option(None, help="Folder for the PNGs (default: DATASET/preview)."),
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    n: Annotated[int, typer.Option(help="Samples per split.")] = 8,
+    out: Annotated[
+        Path | None, typer.Option(help="Folder for the PNGs (default: DATASET/preview).")
+    ] = None,
 ):
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
     from dsgen.preview import preview as make

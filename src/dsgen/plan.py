@@ -57,8 +57,12 @@ class RenderConfig:
         """This config with effect defaults filled in and every value checked."""
         spec = get_effect(self.effect)
         for name, value, low in (
-            ("views", self.views, 1), ("test-views", self.test_views, 0), ("spp", self.spp, 1),
-            ("test-spp", self.test_spp, 1), ("res", self.res, 8), ("shard-size", self.shard_size, 1),
+            ("views", self.views, 1),
+            ("test-views", self.test_views, 0),
+            ("spp", self.spp, 1),
+            ("test-spp", self.test_spp, 1),
+            ("res", self.res, 8),
+            ("shard-size", self.shard_size, 1),
         ):
             if value is not None and value < low:
                 raise ValueError(f"--{name} must be >= {low}, got {value}")
@@ -129,7 +133,9 @@ def resolve_scenes(names: tuple[str, ...]) -> list[Recipe]:
             )
     for r in out.values():
         if not NAME_RE.match(r.name):
-            raise SceneError(f"scene name {r.name!r} ({r.path}) may hold only letters, digits, _ and -")
+            raise SceneError(
+                f"scene name {r.name!r} ({r.path}) may hold only letters, digits, _ and -"
+            )
     if not out:
         raise SceneError("no scenes selected")
     return list(out.values())

@@ -8,7 +8,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from dsgen import sample as samples
-from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.schema import REFERENCES
 from dsgen.storage import manifest
 from dsgen.storage.shards import read_samples
 
@@ -16,26 +16,45 @@ TILE = 160
 LABEL = 14
 
 
+def _normalise(a: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Per-channel min-max over the surface pixels: positions and depths."""
+    if not m.any():
+        return np.zeros_like(a)
+    lo, hi = a[m].min(0), a[m].max(0)
+    return (a - lo) / np.maximum(hi - lo, 1e-6)
+
+
+def _log_range(lo: float, hi: float):
+    return lambda a, m: (np.log(np.maximum(a, lo)) - np.log(lo)) / (np.log(hi) - np.log(lo))
+
+
+# How each kind of buffer becomes a picture; names not listed are shown as they are.
+DISPLAY = {
+    "Ns": lambda a, m: 0.5 + 0.5 * a,
+    "Nw": lambda a, m: 0.5 + 0.5 * a,
+    "Cw": lambda a, m: 0.5 + 0.5 * a,
+    "Ps": _normalise,
+    "Ds": _normalise,
+    "Dfocal": _normalise,
+    "F": lambda a, m: np.concatenate([a[..., :1] / np.pi, _normalise(a[..., 1:], m)], -1),
+    "Rdiff": lambda a, m: a ** (1 / 2.2),
+    "Rspec": lambda a, m: a ** (1 / 2.2),
+    "Rgloss": _log_range(1.0, 512.0),
+    "Rscatt": _log_range(1e-3, 0.3),
+    "L": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
+    "Ldiff": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
+    "RGB": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
+}
+
+
 def to_display(name: str, a: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 picture of buffer `name` (H, W, C): how a person wants to see it."""
-    frame = (ATTRIBUTES.get(name) or REFERENCES[name]).frame
+    """(H, W, 3) uint8 picture of buffer `name`, an (H, W, C) array; background dark grey."""
     m = mask[..., 0] > 0
-    if name in ("Ns", "Nw", "Cw"):
-        rgb = 0.5 + 0.5 * a
-    elif name == "Ps" or a.shape[-1] == 1 and frame == "camera":
-        lo = a[m].min(0) if m.any() else 0.0
-        hi = a[m].max(0) if m.any() else 1.0
-        rgb = (a - lo) / np.maximum(hi - lo, 1e-6)
-    elif frame == "radiance":
-        rgb = (a / (1 + a)) ** (1 / 2.2)
-    elif name == "Rgloss":
-        rgb = np.log2(np.maximum(a, 1.0)) / 9
-    else:
-        rgb = a ** (1 / 2.2) if frame == "material" else a
-    rgb = np.clip(np.broadcast_to(rgb, a.shape[:2] + (3,)) if rgb.shape[-1] in (1, 3) else rgb, 0, 1)
-    if rgb.shape[-1] != 3:
-        rgb = np.concatenate([rgb, np.zeros(rgb.shape[:2] + (3 - rgb.shape[-1],))], -1)
-    if name not in ("mask",) and name not in REFERENCES:
+    rgb = DISPLAY.get(name, lambda x, _: x)(a, m)
+    if rgb.shape[-1] == 2:
+        rgb = np.concatenate([rgb, np.zeros_like(rgb[..., :1])], -1)
+    rgb = np.clip(np.broadcast_to(rgb, a.shape[:2] + (3,)), 0, 1)
+    if name != "mask" and name not in REFERENCES:
         rgb = np.where(m[..., None], rgb, 0.15)
     return (rgb * 255 + 0.5).astype(np.uint8)
 
@@ -72,7 +91,9 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
         for shard in (s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")):
             for key, members in read_samples(dataset / shard):
                 attrs, ref, info = samples.decode(members)
-                rows.append((f"{key}  ({split}, {info['spp']} spp)", {**attrs, info["reference"]: ref}))
+                rows.append(
+                    (f"{key}  ({split}, {info['spp']} spp)", {**attrs, info["reference"]: ref})
+                )
                 if len(rows) >= n:
                     break
             if len(rows) >= n:

@@ -17,9 +17,7 @@ def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
     if which == "inputs":
         names = [*spec.inputs, "mask"]
     elif which == "all":
-        names = [
-            b.name for b in ATTRIBUTES.values() if b.filled_by in ("attributes", spec.name)
-        ]
+        names = [b.name for b in ATTRIBUTES.values() if b.filled_by in ("attributes", spec.name)]
     else:
         names = [n.strip() for n in which.split(",") if n.strip()]
         for n in names:

@@ -20,7 +20,7 @@ class Buffer:
     name: str
     suffixes: tuple[str, ...]
     frame: str
-    """'camera', 'world', 'image', 'material', 'radiance' or 'none' (tells augmentation what to do)."""
+    """'camera', 'world', 'image', 'material', 'radiance' or 'none': what augmentation does."""
     meaning: str
     filled_by: str = "attributes"
     """Which stage writes it: the attribute pass, or the effect that needs it."""

@@ -72,7 +72,7 @@ class SurfaceSampler:
     def __init__(self, scene: Scene):
         v = np.concatenate([o.vertices for o in scene.objects])
         offsets = np.cumsum([0] + [len(o.vertices) for o in scene.objects[:-1]])
-        f = np.concatenate([o.faces + k for o, k in zip(scene.objects, offsets)])
+        f = np.concatenate([o.faces + k for o, k in zip(scene.objects, offsets, strict=True)])
         self.tri = v[f]  # (M, 3, 3)
         area = 0.5 * np.linalg.norm(
             np.cross(self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0]), axis=1

@@ -1,4 +1,4 @@
-"""Ambient occlusion (paper Sec. 5): ray-traced, fixed world-space radius, cosine weighted by default."""
+"""Ambient occlusion (paper Sec. 5): ray traced, fixed world-space radius, cosine weighted."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The attribute pass: one ray per pixel centre, like a rasterizer's G-buffer, every attribute at once.
+"""The attribute pass: one ray per pixel centre, like a rasterizer's G-buffer, all attributes.
 
 No jitter and no filtering across pixels; normals are flipped to face the camera.
 """
@@ -45,8 +45,14 @@ def render_attributes(
     n = facing(si.sh_frame.n, wo)
     mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
     L, Ldiff = direct_light(
-        rs.mi_scene, si, n, wo, mat,
-        mi.Point3f(*map(float, light.position)), mi.Color3f(*map(float, light.intensity)), hit,
+        rs.mi_scene,
+        si,
+        n,
+        wo,
+        mat,
+        mi.Point3f(*map(float, light.position)),
+        mi.Color3f(*map(float, light.intensity)),
+        hit,
     )
     zero3 = mi.Vector3f(0.0)
     p = dr.select(hit, si.p, zero3)

@@ -25,7 +25,9 @@ class RenderScene:
 
     def __init__(self, scene: Scene):
         self.source = scene
-        shapes = {f"obj{i:05d}": _mesh(o.name, o.vertices, o.faces) for i, o in enumerate(scene.objects)}
+        shapes = {
+            f"obj{i:05d}": _mesh(o.name, o.vertices, o.faces) for i, o in enumerate(scene.objects)
+        }
         self.mi_scene = mi.load_dict({"type": "scene", **shapes})
         ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0]) for s in shapes.values()]
         table = np.zeros(max(ids) + 1, np.uint32)
@@ -42,7 +44,9 @@ class RenderScene:
 
     def probe(self, camera: Camera, size: int = 32) -> tuple[float, float]:
         """(hit fraction, back-face fraction of hits) over a size x size grid of the view."""
-        small = Camera(camera.to_world, camera.fov_deg, size, max(1, size * camera.height // camera.width))
+        small = Camera(
+            camera.to_world, camera.fov_deg, size, max(1, size * camera.height // camera.width)
+        )
         d, o = pixel_rays(small)
         ray = mi.Ray3f(mi.Point3f(*(float(x) for x in o)), mi.Vector3f(d.T.astype(np.float32)))
         si = self.mi_scene.ray_intersect(ray)

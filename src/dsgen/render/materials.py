@@ -1,4 +1,4 @@
-"""Per-view material tables on the device, looked up per hit by object index (box-mapped textures)."""
+"""Per-view material tables on the device, looked up per hit by object index."""
 
 from __future__ import annotations
 

@@ -7,7 +7,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rich.progress import (
-    BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn,
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
 )
 
 from dsgen.plan import RenderConfig, Task, plan, resolve_scenes, save_config
@@ -29,11 +34,16 @@ class RenderReport:
 def check_out(out: Path) -> None:
     """Refuse an output path that exists and is not a folder."""
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out}' is a file; expected a folder (new or a data set to resume)")
+        raise ValueError(
+            f"--out '{out}' is a file; expected a folder (new or a data set to resume)"
+        )
 
 
 def render_dataset(
-    cfg: RenderConfig, out: Path, variant: str | None = None, show_progress: bool = True,
+    cfg: RenderConfig,
+    out: Path,
+    variant: str | None = None,
+    show_progress: bool = True,
     tasks: list[Task] | None = None,
 ) -> RenderReport:
     """Render every task (or `tasks`) of `cfg` into `out`, skipping complete shards."""
@@ -54,9 +64,14 @@ def render_dataset(
     save_config(out, cfg)
     total = sum(t.count for t in all_tasks)
     with Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("views  {task.fields[rate]}"), TimeElapsedColumn(), TextColumn("left"),
-        TimeRemainingColumn(), disable=not show_progress,
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("views  {task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TextColumn("left"),
+        TimeRemainingColumn(),
+        disable=not show_progress,
     ) as progress:
         bar = progress.add_task(f"{cfg.effect} -> {out}", total=total, rate="")
         progress.update(bar, completed=total - sum(t.count for t in todo))
@@ -70,7 +85,7 @@ def render_dataset(
             renderer.run_task(out, task, tick)
     splits = {}
     for r in recipes:
-        for split in (("test",) if r.split == "test" else ("train", "val")):
+        for split in ("test",) if r.split == "test" else ("train", "val"):
             splits.setdefault(split, []).append(r.name)
     meta = manifest.write(
         out,

@@ -12,7 +12,9 @@ import mitsuba as mi
 from dsgen.render.materials import Hit
 
 
-def phong(hit: Hit, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f) -> tuple[mi.Color3f, mi.Color3f]:
+def phong(
+    hit: Hit, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f
+) -> tuple[mi.Color3f, mi.Color3f]:
     """(full, diffuse-only) BRDF values for unit normal n, unit light dir wi, unit view dir wo."""
     r = 2 * dr.dot(n, wi) * n - wi
     lobe = dr.power(dr.maximum(dr.dot(r, wo), 0.0), hit.rgloss)

@@ -36,8 +36,12 @@ class Renderer:
         pool = textures.pool([Path(d) for d in cfg.texture_dirs])
         self.textures = TexturePool(pool)
         self.view_cfg = ViewConfig(
-            width=cfg.res, height=cfg.res, fov=cfg.fov, min_coverage=cfg.min_coverage,
-            texture_prob=cfg.texture_prob, textures=len(pool),
+            width=cfg.res,
+            height=cfg.res,
+            fov=cfg.fov,
+            min_coverage=cfg.min_coverage,
+            texture_prob=cfg.texture_prob,
+            textures=len(pool),
         )
         self.recipes = {r.name: r for r in resolve_scenes(cfg.scenes)}
         self.attrs = stored_attributes(self.spec, cfg.attributes)

@@ -9,7 +9,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Material:
-    """Per-object material: normalised modified Phong plus a mean free path for subsurface effects."""
+    """Per-object material: normalised modified Phong plus a mean free path for subsurface."""
 
     rdiff: tuple[float, float, float]
     """Diffuse colour; multiplied by the texture where one is assigned."""

@@ -71,7 +71,9 @@ def _vec3(value, what: str) -> tuple[float, float, float]:
 def _material(d: dict, where: str) -> Material:
     allowed = {"rdiff", "rspec", "rgloss", "rscatt"}
     if unknown := set(d) - allowed:
-        raise SceneError(f"{where}: unknown material keys {sorted(unknown)}; known: {sorted(allowed)}")
+        raise SceneError(
+            f"{where}: unknown material keys {sorted(unknown)}; known: {sorted(allowed)}"
+        )
     rgloss = d.get("rgloss", 1.0)
     if not isinstance(rgloss, int | float) or rgloss < 0:
         raise SceneError(f"{where}: rgloss must be a number >= 0, got {rgloss!r}")
@@ -173,8 +175,9 @@ def load(recipe: Recipe) -> Scene:
     if not objects or sum(len(o.faces) for o in objects) == 0:
         raise SceneError(f"scene {recipe.name!r} ({recipe.path}) has no triangles")
     cameras = [
-        CameraSpec(_to_world(recipe, c.origin), _to_world(recipe, c.target),
-                   _to_world(recipe, c.up), c.fov)
+        CameraSpec(
+            _to_world(recipe, c.origin), _to_world(recipe, c.target), _to_world(recipe, c.up), c.fov
+        )
         for c in recipe.cameras
     ]
     light = None
