@@ -39,11 +39,11 @@ def main() -> None:
 
     from dsgen.effects.ao import AOParams, make_reference
     from dsgen.plan import RenderConfig, resolve_scenes
-    from dsgen.render.attributes import camera_rays, render_attributes
+    from dsgen.render.attributes import render_attributes
     from dsgen.render.geometry import RenderScene
     from dsgen.render.materials import MaterialTable, TexturePool
     from dsgen.render.run import render_dataset
-    from dsgen.render.sensor import sensor_for
+    from dsgen.render.sensor import camera_rays, sensor_for
     from dsgen.scene import recipe, textures
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
@@ -83,8 +83,7 @@ def main() -> None:
         occ = si.spawn_ray(d)
         occ.maxt = 1.0
         hit = rs.mi_scene.ray_test(occ, si.is_valid())
-        dr.eval(dr.sum(mi.Float(dr.select(hit, 0.0, 1.0))))
-        return float(dr.sum(mi.Float(dr.select(hit, 0.0, 1.0)))[0])
+        return float(dr.sum(dr.select(hit, 0.0, 1.0))[0])
 
     t_raw = best_of(raw)
     rays = 2 * n

@@ -8,6 +8,7 @@ import trimesh
 
 from dsgen.camera import Camera, look_at, project
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
+from dsgen.scene.recipe import builtin_recipes
 from tests.conftest import box, floor_and_wall
 
 GREY = Material((0.5, 0.5, 0.5), (0.0, 0.0, 0.0), 1.0)
@@ -208,3 +209,25 @@ def test_invariants_on_sampled_views_of_floor_wall(mi, seed):
     view = sample_view(scene, 3, seed, cfg, rs.probe, SurfaceSampler(scene))
     a = attributes_of(scene, view.camera, view.light, view.materials)
     check_invariants(a, view.camera)
+
+
+@pytest.mark.parametrize("name", sorted(builtin_recipes()))
+def test_invariants_on_every_built_in_scene(mi, name):
+    from dsgen.render.attributes import render_attributes
+    from dsgen.render.geometry import RenderScene
+    from dsgen.render.materials import MaterialTable, TexturePool
+    from dsgen.scene import recipe, textures
+    from dsgen.views import SurfaceSampler, ViewConfig, sample_view
+
+    scene = recipe.load(recipe.builtin_recipes()[name])
+    rs = RenderScene(scene)
+    pool = textures.procedural_pool(4, size=32)
+    cfg = ViewConfig(width=24, height=24, textures=len(pool))
+    view = sample_view(scene, 0, 0, cfg, rs.probe, SurfaceSampler(scene))
+    a = render_attributes(
+        rs, view.camera, view.light, MaterialTable(view.materials, rs.origins, TexturePool(pool))
+    )
+    assert a["mask"].mean() >= cfg.min_coverage
+    check_invariants(a, view.camera)
+    rdiff_plus_rspec = a["Rdiff"] + a["Rspec"]
+    assert rdiff_plus_rspec.max() <= 1.0 + 1e-6  # energy conserving, textures included

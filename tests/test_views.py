@@ -5,13 +5,27 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dsgen.camera import Camera, look_at, pixel_rays, project
+from dsgen.camera import Camera, look_at, project
 from dsgen.views import SurfaceSampler, ViewConfig, sample_material, sample_view, view_rng
 from tests.conftest import floor_and_wall
 
 
-def always_fine(camera):
-    return 1.0, 0.0
+class FakeProbe:
+    """A probe with fixed answers, recording the cameras and lights it was asked about."""
+
+    def __init__(self, views=(), lit=1.0):
+        self.views, self.lit_share, self.cameras, self.lights = list(views), lit, [], []
+
+    def view(self, camera):
+        self.cameras.append(camera)
+        return self.views.pop(0) if self.views else (1.0, 0.0)
+
+    def lit(self, camera, position):
+        self.lights.append(position)
+        return self.lit_share(position) if callable(self.lit_share) else self.lit_share
+
+
+always_fine = FakeProbe()
 
 
 def test_look_at_is_opencv_and_right_handed():
@@ -24,15 +38,19 @@ def test_look_at_is_opencv_and_right_handed():
         look_at([0, 0, 0], [0, 5, 0])
 
 
-def test_intrinsics_project_pixel_rays_back_to_pixel_centres():
+def test_pixel_centre_rays_project_back_to_their_pixels(mi):
+    from dsgen.render.sensor import camera_rays
+
     rng = np.random.default_rng(3)
     for _ in range(5):
         cam = Camera(look_at(rng.normal(size=3), rng.normal(size=3)), rng.uniform(20, 100), 37, 23)
-        d, o = pixel_rays(cam)
+        ray = camera_rays(cam)
+        d = np.stack([np.array(ray.d.x), np.array(ray.d.y), np.array(ray.d.z)], 1)
+        np.testing.assert_allclose(np.array(ray.o.x), cam.origin[0], rtol=1e-6)
         Ps = (d * rng.uniform(0.5, 50, (len(d), 1))) @ cam.rotation  # world dir -> camera space
         uv = project(cam.K, Ps)
         col, row = np.meshgrid(np.arange(37) + 0.5, np.arange(23) + 0.5)
-        np.testing.assert_allclose(uv, np.stack([col.ravel(), row.ravel()], 1), atol=1e-9)
+        np.testing.assert_allclose(uv, np.stack([col.ravel(), row.ravel()], 1), atol=2e-4)
         # The horizontal field of view spans the image width.
         edge = np.array([np.tan(np.radians(cam.fov_deg) / 2), 0, 1])
         np.testing.assert_allclose(project(cam.K, edge)[0], 37)
@@ -54,18 +72,23 @@ def test_views_are_a_function_of_seed_scene_and_index():
 
 def test_rejected_views_are_retried_and_counted():
     scene = floor_and_wall(1.0)
-    calls = []
-
-    def picky(camera):
-        calls.append(camera)
-        return (0.1, 0.0) if len(calls) < 4 else (0.9, 0.0)
-
+    picky = FakeProbe(views=[(0.1, 0.0), (0.9, 0.5), (0.3, 0.0)])
     view = sample_view(scene, 0, 0, ViewConfig(), picky, SurfaceSampler(scene))
-    assert view.tries >= 4 and len(calls) == 4
+    assert view.tries >= 4 and len(picky.cameras) == 4  # low coverage, back faces, low again
+    blind = FakeProbe(views=[(0.0, 0.0)] * 5)
     with pytest.raises(RuntimeError, match="no view with coverage >= 0.6 in 5 tries"):
-        sample_view(
-            scene, 0, 0, ViewConfig(max_tries=5), lambda c: (0.0, 0.0), SurfaceSampler(scene)
-        )
+        sample_view(scene, 0, 0, ViewConfig(max_tries=5), blind, SurfaceSampler(scene))
+
+
+def test_lights_are_resampled_until_they_reach_the_view():
+    scene = floor_and_wall(1.0)
+    dark_first = FakeProbe(lit=lambda p: 0.5 if len(dark_first.lights) >= 3 else 0.0)
+    view = sample_view(scene, 0, 0, ViewConfig(), dark_first, SurfaceSampler(scene))
+    assert len(dark_first.lights) == 3 and view.light.position == dark_first.lights[-1]
+    never = FakeProbe(lit=lambda p: 0.2 * (p[0] + 200) / 400)  # largest x lights the most
+    view = sample_view(scene, 0, 0, ViewConfig(light_tries=6), never, SurfaceSampler(scene))
+    assert len(never.lights) == 6
+    assert view.light.position[0] == max(p[0] for p in never.lights)
 
 
 def test_cameras_look_at_the_scene_from_inside_its_box():

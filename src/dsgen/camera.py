@@ -76,22 +76,6 @@ def look_at(origin, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     return m
 
 
-def pixel_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Unit world-space directions (H*W, 3) through each pixel centre, row-major, and the origin."""
-    K = camera.K
-    col, row = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
-    d = np.stack(
-        [
-            (col.ravel() + 0.5 - K[0, 2]) / K[0, 0],
-            (row.ravel() + 0.5 - K[1, 2]) / K[1, 1],
-            np.ones(col.size),
-        ],
-        axis=1,
-    )
-    d = d @ camera.rotation.T
-    return d / np.linalg.norm(d, axis=1, keepdims=True), camera.origin
-
-
 def project(K: np.ndarray, Ps: np.ndarray) -> np.ndarray:
     """Pixel coordinates (..., 2) (col, row; centres at +0.5) of camera-space points (..., 3)."""
     q = Ps @ K.T

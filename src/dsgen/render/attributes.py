@@ -9,17 +9,12 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from dsgen.camera import Camera, pixel_rays
+from dsgen.camera import Camera
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable
+from dsgen.render.sensor import camera_rays, opaque_point
 from dsgen.render.shading import direct_light
 from dsgen.scene.model import PointLight
-
-
-def camera_rays(camera: Camera) -> mi.Ray3f:
-    """World-space rays through every pixel centre, row-major."""
-    d, o = pixel_rays(camera)
-    return mi.Ray3f(mi.Point3f(*(float(x) for x in o)), mi.Vector3f(d.T.astype(np.float32)))
 
 
 def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
@@ -50,8 +45,8 @@ def render_attributes(
         n,
         wo,
         mat,
-        mi.Point3f(*map(float, light.position)),
-        mi.Color3f(*map(float, light.intensity)),
+        opaque_point(light.position),
+        dr.opaque(mi.Color3f, [float(x) for x in light.intensity]),
         hit,
     )
     zero3 = mi.Vector3f(0.0)

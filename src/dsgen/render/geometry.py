@@ -6,7 +6,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from dsgen.camera import Camera, pixel_rays
+from dsgen.camera import Camera
+from dsgen.render.sensor import camera_rays, opaque_point
 from dsgen.scene.model import Scene
 
 
@@ -28,7 +29,11 @@ class RenderScene:
         shapes = {
             f"obj{i:05d}": _mesh(o.name, o.vertices, o.faces) for i, o in enumerate(scene.objects)
         }
-        self.mi_scene = mi.load_dict({"type": "scene", **shapes})
+        # Embree's fast mode lets rays through shared triangle edges; pixel-centre rays hit such
+        # edges exactly (a floor quad's diagonal), so the robust mode is required for clean masks.
+        self.mi_scene = mi.load_dict(
+            {"type": "scene", "embree_use_robust_intersections": True, **shapes}
+        )
         ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0]) for s in shapes.values()]
         table = np.zeros(max(ids) + 1, np.uint32)
         table[ids] = np.arange(len(ids), dtype=np.uint32)
@@ -37,20 +42,42 @@ class RenderScene:
             np.array([o.vertices.min(0) for o in scene.objects], np.float32).T
         )
         """Per-object bounding-box minimum, the origin of its box-mapped texture coordinates."""
+        self.probe = RayProbe(self.mi_scene)
 
     def object_index(self, si: mi.SurfaceInteraction3f) -> mi.UInt32:
         """The dsgen object index of each hit (0 where nothing was hit; mask those)."""
         return dr.gather(mi.UInt32, self.object_of_shape, dr.reinterpret_array(mi.UInt32, si.shape))
 
-    def probe(self, camera: Camera, size: int = 32) -> tuple[float, float]:
-        """(hit fraction, back-face fraction of hits) over a size x size grid of the view."""
+
+class RayProbe:
+    """Low-resolution ray casts that judge a candidate view and light before a full render."""
+
+    def __init__(self, mi_scene: mi.Scene, size: int = 32):
+        self.mi_scene = mi_scene
+        self.size = size
+
+    def _cast(self, camera: Camera) -> tuple[mi.Ray3f, mi.SurfaceInteraction3f]:
         small = Camera(
-            camera.to_world, camera.fov_deg, size, max(1, size * camera.height // camera.width)
+            camera.to_world,
+            camera.fov_deg,
+            self.size,
+            max(1, self.size * camera.height // camera.width),
         )
-        d, o = pixel_rays(small)
-        ray = mi.Ray3f(mi.Point3f(*(float(x) for x in o)), mi.Vector3f(d.T.astype(np.float32)))
-        si = self.mi_scene.ray_intersect(ray)
+        ray = camera_rays(small)
+        return ray, self.mi_scene.ray_intersect(ray)
+
+    def view(self, camera: Camera) -> tuple[float, float]:
+        ray, si = self._cast(camera)
         hit = si.is_valid()
         back = hit & (dr.dot(si.n, ray.d) > 0)
         hits, backs = int(dr.count(hit)[0]), int(dr.count(back)[0])
         return hits / dr.width(hit), backs / max(hits, 1)
+
+    def lit(self, camera: Camera, position: tuple[float, float, float]) -> float:
+        ray, si = self._cast(camera)
+        hit = si.is_valid()
+        light = opaque_point(position)
+        n = dr.select(dr.dot(si.n, ray.d) > 0, -si.n, si.n)
+        facing = hit & (dr.dot(n, light - si.p) > 0)
+        lit = facing & ~self.mi_scene.ray_test(si.spawn_ray_to(light), facing)
+        return int(dr.count(lit)[0]) / max(int(dr.count(hit)[0]), 1)

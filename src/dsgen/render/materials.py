@@ -73,10 +73,9 @@ class MaterialTable:
         rdiff = dr.gather(mi.Color3f, self.rdiff, obj, active)
         layer = dr.gather(mi.Float, self.texture, obj, active)
         textured = active & (layer >= 0)
-        if dr.any(textured):
-            origin = dr.gather(mi.Point3f, self.origins, obj, textured)
-            uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
-            rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv), rdiff)
+        origin = dr.gather(mi.Point3f, self.origins, obj, textured)
+        uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
+        rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv), rdiff)
         return Hit(
             rdiff,
             dr.gather(mi.Color3f, self.rspec, obj, active),
