@@ -98,3 +98,47 @@ def test_built_in_recipes_cover_every_generator_in_its_split():
     for r in recipes.values():
         assert r.split == GENERATORS[r.generator].split, r.name
     assert [r.split for r in recipes.values()].count("test") == 4
+
+
+def test_glb_with_several_geometries_gives_one_object_each(tmp_path):
+    import trimesh
+
+    from dsgen.scene.meshes import load_file
+
+    a = trimesh.creation.box((1, 1, 1))
+    b = trimesh.creation.icosphere(1, 0.5)
+    scene = trimesh.Scene()
+    scene.add_geometry(a, node_name="crate", geom_name="crate")
+    scene.add_geometry(
+        b,
+        node_name="ball",
+        geom_name="ball",
+        transform=trimesh.transformations.translation_matrix([3, 0, 0]),
+    )
+    scene.export(tmp_path / "two.glb")
+    objects = sorted(load_file(tmp_path / "two.glb", None), key=lambda o: o.name)
+    assert [o.name for o in objects] == ["two/ball", "two/crate"]
+    np.testing.assert_allclose(objects[0].vertices.mean(0), [3, 0, 0], atol=1e-6)  # node transform
+
+
+def test_mitsuba_xml_meshes_are_imported_with_their_transform(tmp_path, mi):
+    import trimesh
+
+    from dsgen.scene.meshes import load_file
+
+    trimesh.creation.box((2, 2, 2)).export(tmp_path / "cube.ply")
+    (tmp_path / "scene.xml").write_text(
+        '<scene version="3.0.0">\n'
+        '  <shape type="ply" id="cube">\n'
+        '    <string name="filename" value="cube.ply"/>\n'
+        '    <transform name="to_world"><translate x="5" y="1" z="0"/></transform>\n'
+        "  </shape>\n"
+        "</scene>\n"
+    )
+    (obj,) = load_file(tmp_path / "scene.xml", None)
+    assert obj.name == "cube" and len(obj.faces) == 12
+    np.testing.assert_allclose(obj.vertices.min(0), [4, 0, -1], atol=1e-6)
+    np.testing.assert_allclose(obj.vertices.max(0), [6, 2, 1], atol=1e-6)
+    (tmp_path / "bad.xml").write_text("<scene version='3.0.0'><shape type='nope'/></scene>")
+    with pytest.raises(SceneError, match="cannot read mesh"):
+        load_file(tmp_path / "bad.xml", None)
