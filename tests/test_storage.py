@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import io
 import re
 import tarfile
 from pathlib import Path
 
 import numpy as np
+import OpenEXR
 import pytest
 
-from dsgen.schema import ATTRIBUTES, REFERENCES, channel_layout, get_attribute, split_channels
+from dsgen.schema import ATTRIBUTES, REFERENCES, get_attribute
 from dsgen.storage import exr
 from dsgen.storage.shards import ShardWriter, read_samples
 
@@ -27,7 +29,9 @@ def test_exr_round_trip_keeps_channels_and_half_precision():
     arrays = random_buffers(rng)
     buffers = list(ATTRIBUTES.values())
     data = exr.encode(buffers, arrays)
-    assert sorted(exr.channel_names(data)) == sorted(channel_layout(buffers))
+    header = OpenEXR.File(io.BytesIO(data), header_only=True).header()
+    names = sorted(c for b in buffers for c in b.exr_channels)
+    assert sorted(c.name for c in header["channels"]) == names
     back = exr.decode(buffers, data)
     for b in buffers:
         half = arrays[b.name].astype(np.float16).astype(np.float32)
@@ -48,15 +52,6 @@ def test_exr_channel_names_follow_schema():
 def test_exr_rejects_wrong_channel_count():
     with pytest.raises(ValueError, match="Ps: expected 3 channels, got 2"):
         exr.encode([get_attribute("Ps")], {"Ps": np.zeros((2, 2, 2))})
-
-
-def test_split_channels_is_inverse_of_stacking():
-    rng = np.random.default_rng(1)
-    buffers = [get_attribute(n) for n in ("Ps", "Ds", "mask")]
-    arrays = {b.name: rng.random((3, 4, b.channels)) for b in buffers}
-    parts = split_channels(buffers, np.concatenate([arrays[b.name] for b in buffers], -1))
-    for b in buffers:
-        np.testing.assert_array_equal(parts[b.name], arrays[b.name])
 
 
 def test_schema_is_the_only_list_of_channel_names():

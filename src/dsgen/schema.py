@@ -7,8 +7,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 _XYZ = ("X", "Y", "Z")
 _RGB = ("R", "G", "B")
 
@@ -72,19 +70,3 @@ def get_attribute(name: str) -> Buffer:
     if name not in ATTRIBUTES:
         raise ValueError(f"unknown attribute {name!r}; known: {', '.join(ATTRIBUTES)}")
     return ATTRIBUTES[name]
-
-
-def channel_layout(buffers: list[Buffer]) -> list[str]:
-    """The EXR channel names of `buffers`, in order."""
-    return [c for b in buffers for c in b.exr_channels]
-
-
-def split_channels(buffers: list[Buffer], stacked: np.ndarray) -> dict[str, np.ndarray]:
-    """Split an (H, W, C) array laid out as `channel_layout(buffers)` into (H, W, c) per buffer."""
-    out, start = {}, 0
-    for b in buffers:
-        out[b.name] = stacked[..., start : start + b.channels]
-        start += b.channels
-    if start != stacked.shape[-1]:
-        raise ValueError(f"expected {start} channels, got {stacked.shape[-1]}")
-    return out

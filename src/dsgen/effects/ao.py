@@ -45,7 +45,7 @@ def make_reference(params: AOParams):
         while done < spp:
             n = min(MAX_SPP_PER_CALL, spp - done)
             img = mi.render(
-                rs.mi_scene, sensor=sensor, integrator=integrator, spp=n, seed=view.seed + call
+                rs.mc_scene, sensor=sensor, integrator=integrator, spp=n, seed=view.seed + call
             )
             part = np.array(img, dtype=np.float64)[..., :1] * n
             total = part if total is None else total + part

@@ -43,9 +43,3 @@ def decode(buffers: list[Buffer], data: bytes) -> dict[str, np.ndarray]:
             [channels[c].pixels.astype(np.float32) for c in b.exr_channels], axis=-1
         )
     return out
-
-
-def channel_names(data: bytes) -> list[str]:
-    """The channel names stored in EXR bytes."""
-    f = OpenEXR.File(io.BytesIO(data), separate_channels=True, header_only=True)
-    return [c.name for c in f.header()["channels"]]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
 import os
 import tarfile
 from collections.abc import Iterator
@@ -67,11 +66,6 @@ def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
             members[ext] = tar.extractfile(info).read()
         if members:
             yield key, members
-
-
-def sample_json(members: dict[str, bytes]) -> dict:
-    """The decoded json member of a sample."""
-    return json.loads(members["json"])
 
 
 def sha256(path: Path) -> str:
