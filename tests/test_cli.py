@@ -60,23 +60,15 @@ def run(*args: str):
     return CliRunner().invoke(app, list(args))
 
 
-def render(out: Path, recipes, *extra: str):
+def render_args(out: Path, recipes, *extra: str) -> list[str]:
+    """`dsgen render` arguments for the two tiny recipe scenes."""
     scenes = f"{recipes['train']},{recipes['test']}"
-    return run(
-        "render",
-        "--effect",
-        "ao",
-        "--views",
-        "5",
-        "--test-views",
-        "2",
-        "--scenes",
-        scenes,
-        "--out",
-        str(out),
-        *TINY,
-        *extra,
-    )
+    base = ["render", "--effect", "ao", "--views", "5", "--test-views", "2", "--scenes", scenes]
+    return [*base, "--out", str(out), *TINY, *extra]
+
+
+def render(out: Path, recipes, *extra: str):
+    return run(*render_args(out, recipes, *extra))
 
 
 def members_by_key(out: Path) -> dict[str, dict[str, bytes]]:
@@ -137,28 +129,8 @@ def test_sample_json_holds_provenance_and_intrinsics(dataset):
 def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
     """A second render in a fresh process with one thread gives identical EXR bytes."""
     out = tmp_path / "again"
-    scenes = f"{recipes['train']},{recipes['test']}"
-    cmd = [
-        sys.executable,
-        "-m",
-        "dsgen.cli",
-        "render",
-        "--effect",
-        "ao",
-        "--views",
-        "5",
-        "--test-views",
-        "2",
-        "--scenes",
-        scenes,
-        "--out",
-        str(out),
-        "--attributes",
-        "all",
-        "--threads",
-        "1",
-        *TINY,
-    ]
+    cmd = [sys.executable, "-m", "dsgen.cli"]
+    cmd += render_args(out, recipes, "--attributes", "all", "--threads", "1")
     subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "COLUMNS": "80"})
     a, b = members_by_key(dataset), members_by_key(out)
     assert a.keys() == b.keys()
