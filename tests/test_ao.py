@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -54,14 +56,20 @@ def test_floor_next_to_wall_matches_closed_form(mi, render_scene, d, weighting):
         assert np.all(est == 1.0)  # the wall is out of reach: exactly unoccluded
 
 
-def test_open_plane_is_exactly_one(mi):
+def ao_reference(scene, cam: Camera, spp: int, seed: int = 0, **params) -> np.ndarray:
+    """The AO effect's reference for one camera, as `dsgen render` computes it."""
+    from dsgen.effects.ao import AOParams, make_renderer
+    from dsgen.effects.base import ViewContext
     from dsgen.render.geometry import RenderScene
-    from dsgen.render.sensor import sensor_for
 
-    rs = RenderScene(open_plane())
+    view = SimpleNamespace(camera=cam, seed=seed)
+    ctx = ViewContext(RenderScene(scene), view, None, {}, spp, np.random.default_rng(0))
+    return make_renderer(AOParams(**params))(ctx).reference[..., 0]
+
+
+def test_open_plane_is_exactly_one(mi):
     cam = Camera(look_at([0, 2, 3], [0, 0, 0]), 50.0, 32, 32)
-    img = mi.render(rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=16)
-    assert np.all(np.array(img) == 1.0)
+    assert np.all(ao_reference(open_plane(), cam, 16) == 1.0)
 
 
 def test_radius_limits_occlusion(mi, render_scene):
@@ -73,12 +81,9 @@ def test_radius_limits_occlusion(mi, render_scene):
 
 
 def test_error_falls_like_one_over_sqrt_spp(mi):
-    """Per-pixel RMSE against the closed form, at 4 and 64 spp: the ratio is sqrt(16) = 4."""
-    from dsgen.render.geometry import RenderScene
-    from dsgen.render.sensor import sensor_for
-
+    """Per-pixel RMSE against the closed form at each pixel centre, at 4 and 64 spp: the ratio
+    is sqrt(16) = 4."""
     d_wall, height, n = 1.2, 3.0, 48
-    rs = RenderScene(floor_and_wall(d_wall))
     # Straight down at the floor; image columns run along +x, towards the wall.
     cam = Camera(look_at([0, height, 0], [0, 0, 0], up=(0, 0, -1)), 40.0, n, n)
     col = np.arange(n) + 0.5
@@ -86,17 +91,23 @@ def test_error_falls_like_one_over_sqrt_spp(mi):
     expected = np.array([ao_closed_form(d_wall - xi, 1.0, "cosine") for xi in x])[None, :]
     rmse = {}
     for spp in (4, 64):
-        img = mi.render(
-            rs.mi_scene, sensor=sensor_for(cam), integrator=integrator(mi), spp=spp, seed=7
-        )
-        rmse[spp] = np.sqrt(np.mean((np.array(img)[..., 0] - expected) ** 2))
+        img = ao_reference(floor_and_wall(d_wall), cam, spp, seed=7)
+        rmse[spp] = np.sqrt(np.mean((img - expected) ** 2))
     assert 3.5 < rmse[4] / rmse[64] < 4.5, rmse
+    assert abs(np.mean(ao_reference(floor_and_wall(d_wall), cam, 1024) - expected)) < 2e-3
+
+
+def test_reference_is_deterministic_and_seeded(mi):
+    cam = Camera(look_at([-1, 1.5, 1], [0.5, 0, 0]), 50.0, 24, 24)
+    a = ao_reference(floor_and_wall(0.5), cam, 8, seed=3)
+    assert np.array_equal(a, ao_reference(floor_and_wall(0.5), cam, 8, seed=3))
+    assert not np.array_equal(a, ao_reference(floor_and_wall(0.5), cam, 8, seed=4))
 
 
 def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
     """Cosine AO with unbounded radius = radiance of a white diffuse surface lit by a uniform sky
     of radiance 1 (one bounce): Mitsuba's `path` integrator with max_depth 2 computes that."""
-    from dsgen.render.sensor import sensor_for
+    from dsgen.render.sensor import sensor_dict
 
     scene_objects = floor_and_wall(0.4).objects
     shapes = {}
@@ -119,11 +130,12 @@ def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
     )
     cam = Camera(look_at([-1.5, 1.5, 1.0], [0.2, 0.3, 0.0]), 50.0, 32, 32)
     spp = 512
+    sensor = mi.load_dict(sensor_dict(cam))
     ours = np.array(
-        mi.render(scene, sensor=sensor_for(cam), integrator=integrator(mi, 1e4), spp=spp, seed=1)
+        mi.render(scene, sensor=sensor, integrator=integrator(mi, 1e4), spp=spp, seed=1)
     )[..., 0]
     path = mi.load_dict({"type": "path", "max_depth": 2, "hide_emitters": True})
-    theirs = np.array(mi.render(scene, sensor=sensor_for(cam), integrator=path, spp=spp, seed=2))
+    theirs = np.array(mi.render(scene, sensor=sensor, integrator=path, spp=spp, seed=2))
     theirs = theirs.mean(-1)
     diff = ours - theirs
     # Both are unbiased estimates of the same value: the mean difference is noise only.

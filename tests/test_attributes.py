@@ -58,8 +58,9 @@ def check_invariants(a: dict, camera: Camera) -> None:
         Cw, to_cam / np.linalg.norm(to_cam, axis=1, keepdims=True), atol=1e-4
     )
     assert np.all(np.sum(Ns * Ps, axis=1) < 0)  # normals face the camera
+    assert np.array_equal(a["object"] >= 0, m)
     for name, v in a.items():
-        if name != "mask":
+        if name not in ("mask", "object"):
             assert np.all(v[~m] == 0), name  # background carries no values, only mask = 0
     assert set(np.unique(a["mask"])) <= {0.0, 1.0}
 
@@ -231,22 +232,3 @@ def test_invariants_on_every_built_in_scene(mi, name):
     check_invariants(a, view.camera)
     rdiff_plus_rspec = a["Rdiff"] + a["Rspec"]
     assert rdiff_plus_rspec.max() <= 1.0 + 1e-6  # energy conserving, textures included
-
-
-def test_cached_sensor_moved_to_a_view_equals_a_fresh_one(mi):
-    """The AO reference reuses one sensor per image size; moving it must not leave a trace."""
-    from dsgen.render.geometry import RenderScene
-    from dsgen.render.sensor import sensor_dict, sensor_for
-
-    rs = RenderScene(sphere_scene())
-    integ = mi.load_dict({"type": "aov", "aovs": "p:position"})
-    first = Camera(look_at([3, 2, 3], [0, 1, 0]), 70.0, 20, 16)
-    second = Camera(look_at([-2, 1.5, 2.5], [0, 0.5, 0]), 35.0, 20, 16)
-    mi.render(rs.mi_scene, sensor=sensor_for(first), integrator=integ, spp=2, seed=3)
-    moved = np.array(
-        mi.render(rs.mi_scene, sensor=sensor_for(second), integrator=integ, spp=2, seed=3)
-    )
-    fresh = mi.load_dict(sensor_dict(second))
-    expected = np.array(mi.render(rs.mi_scene, sensor=fresh, integrator=integ, spp=2, seed=3))
-    np.testing.assert_allclose(moved, expected, atol=1e-5)
-    assert np.any(moved != 0)

@@ -39,12 +39,12 @@ def test_look_at_is_opencv_and_right_handed():
 
 
 def test_pixel_centre_rays_project_back_to_their_pixels(mi):
-    from dsgen.render.sensor import camera_rays
+    from dsgen.render.film import pixel_centre_rays
 
     rng = np.random.default_rng(3)
     for _ in range(5):
         cam = Camera(look_at(rng.normal(size=3), rng.normal(size=3)), rng.uniform(20, 100), 37, 23)
-        ray = camera_rays(cam)
+        ray = pixel_centre_rays(cam)
         d = np.stack([np.array(ray.d.x), np.array(ray.d.y), np.array(ray.d.z)], 1)
         np.testing.assert_allclose(np.array(ray.o.x), cam.origin[0], rtol=1e-6)
         Ps = (d * rng.uniform(0.5, 50, (len(d), 1))) @ cam.rotation  # world dir -> camera space

@@ -17,6 +17,17 @@ scenes_app = typer.Typer(help="The scene recipes.", no_args_is_help=True)
 app.add_typer(scenes_app, name="scenes")
 
 
+def parse_params(items: list[str]) -> dict[str, str]:
+    """{'coc': '0:16'} from ['coc=0:16']."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--param expects NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
 def _fail(e: Exception) -> None:
     typer.echo(f"dsgen: error: {e}", err=True)
     raise typer.Exit(2)
@@ -28,7 +39,7 @@ def _opt(help: str, **kw):
 
 @app.command()
 def render(
-    effect: Annotated[str, _opt("Effect to render: ao.")],
+    effect: Annotated[str, _opt("Effect to render: ao, dof, mb, aa, sss, multi.")],
     out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
     views: Annotated[int, _opt("Base views per train scene (train + val).")] = 1000,
     test_views: Annotated[int, _opt("Base views per test scene.")] = 250,
@@ -45,13 +56,22 @@ def render(
         "inputs"
     ),
     fov: Annotated[float, _opt("Horizontal field of view of sampled cameras, degrees.")] = 50.0,
-    texture_prob: Annotated[float, _opt("Chance an object gets a texture from the pool.")] = 0.5,
+    texture_prob: Annotated[
+        float | None, _opt("Chance an object gets a texture (default: the effect's).")
+    ] = None,
     textures: Annotated[
         list[Path] | None, _opt("Image folder added to the texture pool (repeatable).")
     ] = None,
     min_coverage: Annotated[float, _opt("Reject views with fewer surface pixels than this.")] = 0.6,
-    ao_radius: Annotated[float, _opt("AO: world-space radius, metres.")] = 1.0,
-    ao_weighting: Annotated[str, _opt("AO: cosine or uniform.")] = "cosine",
+    param: Annotated[
+        list[str] | None,
+        _opt(
+            "Effect parameter NAME=VALUE, a number or a range low:high (repeatable; "
+            "see 'dsgen effects')."
+        ),
+    ] = None,
+    ao_radius: Annotated[float | None, _opt("AO radius, metres (ao, multi; default 1).")] = None,
+    ao_weighting: Annotated[str | None, _opt("AO weighting: cosine or uniform.")] = None,
     variant: Annotated[
         str | None, _opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
     ] = None,
@@ -61,7 +81,13 @@ def render(
     from dsgen import backend
     from dsgen.plan import RenderConfig
 
-    params = {"ao": {"radius": ao_radius, "weighting": ao_weighting}}.get(effect, {})
+    try:
+        params = parse_params(param or [])
+    except ValueError as e:
+        _fail(e)
+    for name, value in (("radius", ao_radius), ("weighting", ao_weighting)):
+        if value is not None:
+            params[name] = value
     cfg = RenderConfig(
         effect=effect,
         scenes=tuple(scenes.split(",")),
@@ -117,6 +143,30 @@ def preview(
         _fail(e)
     for p in paths:
         typer.echo(str(p))
+
+
+@app.command()
+def effects():
+    """The effects: inputs, reference, network shape (paper Table 1) and parameters."""
+    import dataclasses
+
+    from dsgen.effects import EFFECTS
+    from dsgen.effects.base import params_to_json
+
+    for spec in EFFECTS.values():
+        typer.echo(f"{spec.name:<6} {spec.description}")
+        typer.echo(
+            f"       inputs {', '.join(spec.inputs)} -> {spec.reference}; "
+            f"{'mono' if spec.mono else 'rgb'}, u0 {spec.u0}, {spec.levels} levels, "
+            f"kernel {spec.kernel}; {spec.resolution} px, {spec.spp} / {spec.test_spp} spp"
+        )
+        defaults = params_to_json(spec.params())
+        for f in dataclasses.fields(spec.params):
+            typer.echo(f"       --param {f.name}={_show(defaults[f.name])}")
+
+
+def _show(value) -> str:
+    return f"{value[0]:g}:{value[1]:g}" if isinstance(value, list) else str(value)
 
 
 @scenes_app.command("list")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dsgen.effects import get_effect
+from dsgen.effects.base import make_params, params_to_json
 from dsgen.scene.recipe import Recipe, SceneError, builtin_recipes, parse
 
 SPLITS = ("train", "val", "test")
@@ -46,7 +47,8 @@ class RenderConfig:
     attributes: str = "inputs"
     """'inputs' (the effect's Table 1 inputs + mask), 'all', or a comma-separated list."""
     fov: float = 50.0
-    texture_prob: float = 0.5
+    texture_prob: float | None = None
+    """Chance an object is textured; None means the effect's default."""
     texture_dirs: tuple[str, ...] = ()
     """Image folders added to the procedural texture pool."""
     min_coverage: float = 0.6
@@ -70,17 +72,15 @@ class RenderConfig:
             raise ValueError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
         if not 0 < self.fov < 180:
             raise ValueError(f"--fov must be in (0, 180) degrees, got {self.fov}")
-        if not 0 <= self.texture_prob <= 1:
+        if self.texture_prob is not None and not 0 <= self.texture_prob <= 1:
             raise ValueError(f"--texture-prob must be in [0, 1], got {self.texture_prob}")
-        try:
-            params = dataclasses.asdict(spec.params(**self.params))
-        except TypeError as e:
-            raise ValueError(f"effect {spec.name!r}: {e}") from None
+        params = params_to_json(make_params(spec, self.params))
         return dataclasses.replace(
             self,
             res=self.res or spec.resolution,
             spp=self.spp or spec.spp,
             test_spp=self.test_spp or spec.test_spp,
+            texture_prob=spec.texture_prob if self.texture_prob is None else self.texture_prob,
             scenes=tuple(s.strip() for s in self.scenes),
             params=params,
         )

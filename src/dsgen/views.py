@@ -76,6 +76,12 @@ def view_rng(seed: int, scene: str, index: int) -> np.random.Generator:
     return np.random.default_rng([seed, scene_key(scene), index])
 
 
+def effect_rng(seed: int, scene: str, index: int) -> np.random.Generator:
+    """The effect's own RNG for a view: separate from the view's, so that every effect sees the
+    same cameras and lights for the same (seed, scene, index)."""
+    return np.random.default_rng([seed, scene_key(scene), index, 1])
+
+
 class SurfaceSampler:
     """Random points on a scene's surfaces: a uniformly chosen object, then area-weighted on it.
 

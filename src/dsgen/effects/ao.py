@@ -4,11 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
+from dsgen.effects.base import EffectOutput, EffectSpec, ViewContext
 
-from dsgen.effects.base import EffectSpec
-
-MAX_SPP_PER_CALL = 256
 WEIGHTINGS = ("cosine", "uniform")
 
 
@@ -28,29 +25,23 @@ class AOParams:
             )
 
 
-def make_reference(params: AOParams):
-    """A renderer of AO references with `dsgen_ao`, split into calls of at most 256 spp."""
+def make_renderer(params: AOParams):
+    """AO references with the `dsgen_ao` integrator at the G-buffer's pixel centres."""
     import mitsuba as mi
 
+    from dsgen.render.film import estimate
     from dsgen.render.integrators import ao  # noqa: F401  (registers dsgen_ao)
-    from dsgen.render.sensor import sensor_for
 
     integrator = mi.load_dict(
         {"type": "dsgen_ao", "radius": params.radius, "weighting": params.weighting}
     )
 
-    def render(rs, view, spp: int) -> np.ndarray:
-        sensor = sensor_for(view.camera)
-        total, done, call = None, 0, 0
-        while done < spp:
-            n = min(MAX_SPP_PER_CALL, spp - done)
-            img = mi.render(
-                rs.mc_scene, sensor=sensor, integrator=integrator, spp=n, seed=view.seed + call
-            )
-            part = np.array(img, dtype=np.float64)[..., :1] * n
-            total = part if total is None else total + part
-            done, call = done + n, call + 1
-        return (total / spp).astype(np.float32)
+    def render(ctx: ViewContext) -> EffectOutput:
+        def radiance(ray, sampler):
+            return integrator.sample(ctx.rs.mc_scene, sampler, ray)[0]
+
+        image = estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed)
+        return EffectOutput(image[..., :1])
 
     return render
 
@@ -68,5 +59,5 @@ SPEC = EffectSpec(
     spp=64,
     test_spp=1024,
     params=AOParams,
-    make_reference=make_reference,
+    make_renderer=make_renderer,
 )

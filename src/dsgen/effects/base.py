@@ -1,19 +1,77 @@
-"""What every effect declares: its Table 1 row, its parameters and how to render its reference.
+"""What every effect declares: its Table 1 row, its parameters and how it renders a view.
 
 Effect modules import no renderer at module level, so the trainer can read the table cheaply;
-`make_reference` imports the renderer when a render actually starts.
+`make_renderer` imports the renderer when a render actually starts.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-ReferenceFn = Callable[[Any, Any, int], np.ndarray]
-"""(RenderScene, View, spp) -> (H, W, C) float32 reference image."""
+
+@dataclass(frozen=True)
+class Range:
+    """A per-view parameter drawn uniformly from [lo, hi]; lo == hi fixes it."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self):
+        if not self.lo <= self.hi:
+            raise ValueError(f"range {self.lo}:{self.hi} must have low <= high")
+
+    @staticmethod
+    def parse(text: str | float | list) -> Range:
+        """'8' -> Range(8, 8); '0:16' -> Range(0, 16); also a number or a [lo, hi] list."""
+        if isinstance(text, list | tuple):
+            return Range(float(text[0]), float(text[1]))
+        if isinstance(text, int | float):
+            return Range(float(text), float(text))
+        lo, _, hi = str(text).partition(":")
+        try:
+            return Range(float(lo), float(hi or lo))
+        except ValueError:
+            raise ValueError(f"expected a number or a range low:high, got {text!r}") from None
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return self.lo if self.lo == self.hi else float(rng.uniform(self.lo, self.hi))
+
+    def to_json(self) -> list[float]:
+        return [self.lo, self.hi]
+
+
+@dataclass
+class ViewContext:
+    """What an effect gets to render one view."""
+
+    rs: Any
+    """The RenderScene (Mitsuba scenes and object table)."""
+    view: Any
+    """The sampled View: camera, light, materials, renderer seed."""
+    table: Any
+    """The view's MaterialTable on the device."""
+    attributes: dict[str, np.ndarray]
+    """The pinhole G-buffer, (H, W, C) float32 per schema name, plus 'object' (H, W) int32."""
+    spp: int
+    rng: np.random.Generator
+    """The effect's own per-view random stream (views stay the same across effects)."""
+
+
+@dataclass
+class EffectOutput:
+    """One view's reference, any buffers the effect fills, and the parameters it sampled."""
+
+    reference: np.ndarray
+    attributes: dict[str, np.ndarray] = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+
+
+Renderer = Callable[[ViewContext], EffectOutput]
 
 
 @dataclass(frozen=True)
@@ -38,7 +96,42 @@ class EffectSpec:
     """Default samples per pixel of test references (noise-free)."""
     params: type
     """Frozen dataclass of the effect's parameters, each field with a default."""
-    make_reference: Callable[[Any], ReferenceFn]
-    """params -> reference renderer; imports the renderer side."""
+    make_renderer: Callable[[Any], Renderer]
+    """params -> view renderer; imports the renderer side."""
+    texture_prob: float = 0.5
+    """Default chance an object is textured (paper: textures make blur effects learnable)."""
     bakes_environment: bool = False
     """True for effects whose reference bakes a fixed environment map (flips are refused)."""
+    fills: tuple[str, ...] = ()
+    """Schema buffers that this effect, not the attribute pass, fills."""
+
+
+def make_params(spec: EffectSpec, values: dict) -> Any:
+    """The effect's params dataclass from strings or JSON values, each coerced to its field type."""
+    fields = {f.name: f for f in dataclasses.fields(spec.params)}
+    kwargs = {}
+    for name, value in values.items():
+        if name not in fields:
+            raise ValueError(
+                f"effect {spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}"
+            )
+        kind = fields[name].type
+        try:
+            if kind in ("Range", Range):
+                kwargs[name] = Range.parse(value)
+            elif kind in ("float", float):
+                kwargs[name] = float(value)
+            elif kind in ("int", int):
+                kwargs[name] = int(value)
+            else:
+                kwargs[name] = str(value)
+        except ValueError as e:
+            raise ValueError(f"{spec.name} parameter {name}: {e}") from None
+    return spec.params(**kwargs)
+
+
+def params_to_json(params: Any) -> dict:
+    return {
+        k: v.to_json() if isinstance(v, Range) else v
+        for k, v in ((f.name, getattr(params, f.name)) for f in dataclasses.fields(params))
+    }

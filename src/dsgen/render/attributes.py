@@ -10,16 +10,12 @@ import mitsuba as mi
 import numpy as np
 
 from dsgen.camera import Camera
+from dsgen.render import jit
+from dsgen.render.film import pixel_centre_rays
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable
-from dsgen.render.sensor import camera_rays, opaque_point
-from dsgen.render.shading import direct_light
+from dsgen.render.shading import direct_light, facing
 from dsgen.scene.model import PointLight
-
-
-def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
-    """`n` flipped where needed so that it faces direction `wo`."""
-    return dr.select(dr.dot(n, wo) < 0, -n, n)
 
 
 def _np(a, hw: tuple[int, int]) -> np.ndarray:
@@ -32,21 +28,23 @@ def _np(a, hw: tuple[int, int]) -> np.ndarray:
 def render_attributes(
     rs: RenderScene, camera: Camera, light: PointLight, table: MaterialTable
 ) -> dict[str, np.ndarray]:
-    """Every attribute the attribute pass can fill, as (H, W, C) float32 arrays (schema names)."""
-    ray = camera_rays(camera)
+    """Every attribute the attribute pass can fill, as (H, W, C) float32 arrays (schema names),
+    and 'object': (H, W) int32 object index, -1 on background (for effects, never stored)."""
+    ray = pixel_centre_rays(camera)
     si = rs.mi_scene.ray_intersect(ray)
     hit = si.is_valid()
     wo = -ray.d
     n = facing(si.sh_frame.n, wo)
-    mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
+    obj = rs.object_index(si)
+    mat = table.lookup(obj, si.p, si.n, hit)
     L, Ldiff = direct_light(
         rs.mi_scene,
         si,
         n,
         wo,
         mat,
-        opaque_point(light.position),
-        dr.opaque(mi.Color3f, [float(x) for x in light.intensity]),
+        jit.point(light.position),
+        jit.color(light.intensity),
         hit,
     )
     zero3 = mi.Vector3f(0.0)
@@ -63,7 +61,7 @@ def render_attributes(
         "Ldiff": Ldiff,
         "mask": dr.select(hit, 1.0, 0.0),
     }
-    dr.eval(*out.values())
+    dr.eval(obj, *out.values())
     hw = (camera.height, camera.width)
     arrays = {k: _np(v, hw) for k, v in out.items()}
     mask = arrays["mask"]
@@ -72,4 +70,6 @@ def render_attributes(
     arrays["Ps"] = ((arrays.pop("p") - origin) @ R) * mask
     arrays["Ns"] = arrays["Nw"] @ R
     arrays["Ds"] = arrays["Ps"][..., 2:3].copy()
-    return {k: v.astype(np.float32) for k, v in arrays.items()}
+    arrays = {k: v.astype(np.float32) for k, v in arrays.items()}
+    arrays["object"] = np.where(mask[..., 0] > 0, np.array(obj, np.int32).reshape(hw), -1)
+    return arrays

@@ -7,7 +7,8 @@ import mitsuba as mi
 import numpy as np
 
 from dsgen.camera import Camera
-from dsgen.render.sensor import camera_rays, opaque_point
+from dsgen.render import jit
+from dsgen.render.film import pixel_centre_rays
 from dsgen.scene.model import Scene
 
 
@@ -67,7 +68,7 @@ class RayProbe:
             self.size,
             max(1, self.size * camera.height // camera.width),
         )
-        ray = camera_rays(small)
+        ray = pixel_centre_rays(small)
         return ray, self.mi_scene.ray_intersect(ray)
 
     def view(self, camera: Camera) -> tuple[float, float]:
@@ -80,7 +81,7 @@ class RayProbe:
     def lit(self, camera: Camera, position: tuple[float, float, float]) -> float:
         ray, si = self._cast(camera)
         hit = si.is_valid()
-        light = opaque_point(position)
+        light = jit.point(position)
         n = dr.select(dr.dot(si.n, ray.d) > 0, -si.n, si.n)
         facing = hit & (dr.dot(n, light - si.p) > 0)
         lit = facing & ~self.mi_scene.ray_test(si.spawn_ray_to(light), facing)

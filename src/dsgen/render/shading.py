@@ -9,7 +9,16 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from dsgen.render.materials import Hit
+from dsgen.render import jit
+from dsgen.render.geometry import RenderScene
+from dsgen.render.integrators.ao import occlusion
+from dsgen.render.materials import Hit, MaterialTable
+from dsgen.scene.model import PointLight
+
+
+def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
+    """`n` flipped where needed so that it faces direction `wo`."""
+    return dr.select(dr.dot(n, wo) < 0, -n, n)
 
 
 def phong(
@@ -42,3 +51,30 @@ def direct_light(
     f, fd = phong(hit, n, wi, wo)
     scale = cos / dist2 * intensity
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
+
+
+def shade(
+    rs: RenderScene,
+    table: MaterialTable,
+    light: PointLight,
+    ambient: float = 0.0,
+    ao_radius: float = 1.0,
+    ao_weighting: str = "cosine",
+):
+    """Radiance function for `film.estimate`: direct light L at the first hit, plus
+    `ambient * Rdiff * AO` when `ambient` > 0 (the multi effect); 0 where rays miss."""
+    position, intensity = jit.point(light.position), jit.color(light.intensity)
+
+    def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
+        si = rs.mc_scene.ray_intersect(ray)
+        hit = si.is_valid()
+        wo = -ray.d
+        n = facing(si.sh_frame.n, wo)
+        mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
+        L, _ = direct_light(rs.mc_scene, si, n, wo, mat, position, intensity, hit)
+        if ambient > 0:
+            visible = occlusion(rs.mc_scene, si, n, sampler, ao_radius, ao_weighting, hit)
+            L += jit.scalar(ambient) * mat.rdiff * visible
+        return dr.select(hit, L, 0.0)
+
+    return radiance

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from dsgen import __version__, backend
 from dsgen.effects import get_effect
+from dsgen.effects.base import ViewContext, make_params
 from dsgen.plan import RenderConfig, Task, resolve_scenes
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
@@ -22,7 +23,7 @@ from dsgen.scene import textures
 from dsgen.scene.model import Scene
 from dsgen.schema import REFERENCES
 from dsgen.storage.shards import ShardWriter
-from dsgen.views import SurfaceSampler, ViewConfig, sample_view
+from dsgen.views import SurfaceSampler, ViewConfig, effect_rng, sample_view
 
 
 class Renderer:
@@ -32,7 +33,7 @@ class Renderer:
         self.cfg = cfg
         self.variant = backend.variant(variant)
         self.spec = get_effect(cfg.effect)
-        self.reference = self.spec.make_reference(self.spec.params(**cfg.params))
+        self.effect = self.spec.make_renderer(make_params(self.spec, cfg.params))
         pool = textures.pool([Path(d) for d in cfg.texture_dirs])
         self.textures = TexturePool(pool)
         self.view_cfg = ViewConfig(
@@ -73,7 +74,9 @@ class Renderer:
         table = MaterialTable(view.materials, rs.origins, self.textures)
         attributes = render_attributes(rs, view.camera, view.light, table)
         t2 = time.perf_counter()
-        reference = self.reference(rs, view, task.spp)
+        rng = effect_rng(self.cfg.seed, task.scene, index)
+        out = self.effect(ViewContext(rs, view, table, attributes, task.spp, rng))
+        attributes.update(out.attributes)
         t3 = time.perf_counter()
         self.render_seconds += t3 - t0
         meta = {
@@ -84,6 +87,7 @@ class Renderer:
             "seed": self.cfg.seed,
             "effect": self.spec.name,
             "effect_params": self.cfg.params,
+            "effect_view": out.params,
             "spp": task.spp,
             "attributes": [b.name for b in self.attrs],
             "reference": self.ref.name,
@@ -92,7 +96,7 @@ class Renderer:
             **view.to_json(),
             "timing": {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2},
         }
-        return Sample(f"{task.scene}-{index:06d}", attributes, reference, meta)
+        return Sample(f"{task.scene}-{index:06d}", attributes, out.reference, meta)
 
     def run_task(self, out: Path, task: Task, on_view: Callable[[], None] = lambda: None) -> bool:
         """Render and write one task's shard; False if it was already complete."""

@@ -20,6 +20,27 @@ import mitsuba as mi
 from dsgen.effects.ao import WEIGHTINGS
 
 
+def occlusion(
+    scene: mi.Scene,
+    si: mi.SurfaceInteraction3f,
+    n: mi.Vector3f,
+    sampler: mi.Sampler,
+    radius: float,
+    weighting: str,
+    active: mi.Bool,
+) -> mi.Float:
+    """One-sample AO estimate at hits `si`: 1 if a ray in the hemisphere of the (camera-facing)
+    normal n escapes `radius`, else 0."""
+    u = sampler.next_2d(active)
+    if weighting == "cosine":
+        local = mi.warp.square_to_cosine_hemisphere(u)
+    else:
+        local = mi.warp.square_to_uniform_hemisphere(u)
+    ray = si.spawn_ray(mi.Frame3f(n).to_world(local))
+    ray.maxt = dr.opaque(mi.Float, radius)
+    return dr.select(scene.ray_test(ray, active), 0.0, 1.0)
+
+
 class AOIntegrator(mi.SamplingIntegrator):
     def __init__(self, props: mi.Properties):
         super().__init__(props)
@@ -35,21 +56,9 @@ class AOIntegrator(mi.SamplingIntegrator):
     def sample(self, scene, sampler, ray, medium=None, active=True):
         si = scene.ray_intersect(mi.Ray3f(ray), active)
         hit = active & si.is_valid()
-
-        # --------------------- Occlusion ray in the facing hemisphere ---------------------
-        n = si.sh_frame.n
-        n = dr.select(dr.dot(n, ray.d) > 0, -n, n)
-        u = sampler.next_2d(hit)
-        if self.weighting == "cosine":
-            local = mi.warp.square_to_cosine_hemisphere(u)
-        else:
-            local = mi.warp.square_to_uniform_hemisphere(u)
-        occ_ray = si.spawn_ray(mi.Frame3f(n).to_world(local))
-        occ_ray.maxt = self.radius
-        occluded = scene.ray_test(occ_ray, hit)
-
-        ao = dr.select(occluded, 0.0, 1.0)
-        return mi.Color3f(ao), True, []
+        n = dr.select(dr.dot(si.sh_frame.n, ray.d) > 0, -si.sh_frame.n, si.sh_frame.n)
+        visible = occlusion(scene, si, n, sampler, self.radius, self.weighting, hit)
+        return mi.Color3f(dr.select(hit, visible, 1.0)), True, []
 
     def to_string(self):
         return f"AOIntegrator[radius={self.radius}, weighting={self.weighting}]"
