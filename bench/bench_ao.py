@@ -76,13 +76,13 @@ def main() -> None:
         d_cam = mi.Vector3f((px.x - K[0, 2]) / K[0, 0], (px.y - K[1, 2]) / K[1, 1], 1.0)
         R = mi.Matrix3f(cam.rotation.astype(np.float32))
         ray = mi.Ray3f(mi.Point3f(*map(float, cam.origin)), dr.normalize(R @ d_cam))
-        si = rs.mc_scene.ray_intersect(ray)
+        si = rs.mi_scene.ray_intersect(ray)
         d = mi.Frame3f(si.sh_frame.n).to_world(
             mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
         )
         occ = si.spawn_ray(d)
         occ.maxt = 1.0
-        hit = rs.mc_scene.ray_test(occ, si.is_valid())
+        hit = rs.mi_scene.ray_test(occ, si.is_valid())
         return float(dr.sum(dr.select(hit, 0.0, 1.0))[0])
 
     t_raw = best_of(raw)

@@ -43,3 +43,20 @@ def mi():
     import dsgen.render.integrators.ao  # noqa: F401
 
     return mitsuba
+
+
+def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0, pool=None):
+    """A ViewContext for one hand-made view: what the worker hands an effect's renderer."""
+    from types import SimpleNamespace
+
+    from dsgen.effects.base import ViewContext
+    from dsgen.render.attributes import render_attributes
+    from dsgen.render.geometry import RenderScene
+    from dsgen.render.materials import MaterialTable, TexturePool
+
+    rs = RenderScene(scene)
+    textures = TexturePool(np.zeros((0, 1, 1, 3), np.float32) if pool is None else pool)
+    table = MaterialTable(materials, rs.origins, textures)
+    attributes = render_attributes(rs, camera, light, table)
+    view = SimpleNamespace(camera=camera, light=light, materials=materials, seed=seed)
+    return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed))

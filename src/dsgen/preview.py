@@ -36,6 +36,8 @@ DISPLAY = {
     "Ps": _normalise,
     "Ds": _normalise,
     "Dfocal": _normalise,
+    "DfocalB": lambda a, m: 0.5 + a / 32,
+    "B": lambda a, m: a / 32,
     "F": lambda a, m: np.concatenate([a[..., :1] / np.pi, _normalise(a[..., 1:], m)], -1),
     "Rdiff": lambda a, m: a ** (1 / 2.2),
     "Rspec": lambda a, m: a ** (1 / 2.2),

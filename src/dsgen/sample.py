@@ -17,11 +17,17 @@ def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
     if which == "inputs":
         names = [*spec.inputs, "mask"]
     elif which == "all":
-        names = [b.name for b in ATTRIBUTES.values() if b.filled_by in ("attributes", spec.name)]
+        names = [
+            b.name
+            for b in ATTRIBUTES.values()
+            if b.filled_by == "attributes" or b.name in spec.fills
+        ]
     else:
         names = [n.strip() for n in which.split(",") if n.strip()]
         for n in names:
-            get_attribute(n)
+            b = get_attribute(n)
+            if b.filled_by != "attributes" and n not in spec.fills:
+                raise ValueError(f"attribute {n!r} is not filled by effect {spec.name!r}")
         if "mask" not in names:
             names.append("mask")
     return [ATTRIBUTES[n] for n in names]

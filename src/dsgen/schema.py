@@ -18,10 +18,11 @@ class Buffer:
     name: str
     suffixes: tuple[str, ...]
     frame: str
-    """'camera', 'world', 'image', 'material', 'radiance' or 'none': what augmentation does."""
+    """What augmentation does: 'camera' 3-vectors turn with the image, 'image' motion turns too,
+    'world', 'scalar', 'material', 'radiance' and 'none' stay as they are."""
     meaning: str
     filled_by: str = "attributes"
-    """Which stage writes it: the attribute pass, or the effect that needs it."""
+    """'attributes' (the attribute pass writes it) or 'effect' (the effects listing it fill it)."""
 
     @property
     def channels(self) -> int:
@@ -41,9 +42,10 @@ ATTRIBUTES: dict[str, Buffer] = {
         Buffer("Ps", _XYZ, "camera", "camera-space position (OpenCV: x right, y down, z forward)"),
         Buffer("Ns", _XYZ, "camera", "camera-space unit shading normal, facing the camera"),
         Buffer("Nw", _XYZ, "world", "world-space unit shading normal, facing the camera"),
-        Buffer("Ds", ("",), "camera", "camera-space depth Ps.z"),
-        Buffer("Dfocal", ("",), "camera", "signed distance to the focal plane along z", "dof"),
-        Buffer("B", ("",), "none", "circle-of-confusion parameter of the lens", "dof"),
+        Buffer("Ds", ("",), "scalar", "camera-space depth Ps.z"),
+        Buffer("Dfocal", ("",), "scalar", "(Ds - F) / Ds, F the focus distance", "effect"),
+        Buffer("B", ("",), "scalar", "CoC radius in pixels of a point at infinity", "effect"),
+        Buffer("DfocalB", ("",), "scalar", "Dfocal * B: signed CoC radius, pixels", "effect"),
         Buffer("Cw", _XYZ, "world", "world-space unit direction from the surface to the camera"),
         Buffer("Rdiff", _RGB, "material", "Phong diffuse colour (textured)"),
         Buffer("Rspec", _RGB, "material", "Phong specular colour"),
@@ -51,7 +53,9 @@ ATTRIBUTES: dict[str, Buffer] = {
         Buffer("Rscatt", _RGB, "material", "mean free path per colour channel, metres"),
         Buffer("L", _RGB, "radiance", "direct light: Phong, point light, hard shadows"),
         Buffer("Ldiff", _RGB, "radiance", "diffuse-only direct light"),
-        Buffer("F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "mb"),
+        Buffer(
+            "F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "effect"
+        ),
         Buffer("mask", ("",), "none", "1 where a surface was hit, 0 on background"),
     )
 }
@@ -59,7 +63,7 @@ ATTRIBUTES: dict[str, Buffer] = {
 REFERENCES: dict[str, Buffer] = {
     b.name: b
     for b in (
-        Buffer("AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "ao"),
+        Buffer("AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "effect"),
         Buffer("RGB", _RGB, "radiance", "colour reference image", "effect"),
     )
 }

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from dsgen.effects import ao
+from dsgen.effects import ao, dof, multi
 from dsgen.effects.base import EffectSpec
 
-EFFECTS: dict[str, EffectSpec] = {spec.name: spec for spec in (ao.SPEC,)}
+EFFECTS: dict[str, EffectSpec] = {spec.name: spec for spec in (ao.SPEC, dof.SPEC, multi.SPEC)}
 
 
 def get_effect(name: str) -> EffectSpec:

@@ -38,7 +38,7 @@ def make_renderer(params: AOParams):
 
     def render(ctx: ViewContext) -> EffectOutput:
         def radiance(ray, sampler):
-            return integrator.sample(ctx.rs.mc_scene, sampler, ray)[0]
+            return integrator.sample(ctx.rs.mi_scene, sampler, ray)[0]
 
         image = estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed)
         return EffectOutput(image[..., :1])

@@ -16,7 +16,8 @@ Choices and limits:
   profile beyond it is lost (objects darken where d is large on screen), as is the energy that
   falls outside the object's visible pixels (borders, silhouettes, occluded parts).
 - Neighbours are point-sampled at pixel centres, which underestimates the near field of the 1/r
-  singularity by a few percent when d is about a pixel.
+  singularity: a lit fronto-parallel plane keeps 94-96 % of L for d = 0.25-0.5 pixel footprints,
+  97 % at 1, 98 % at 2; on oblique surfaces the disk self term partly offsets this.
 """
 
 from __future__ import annotations
@@ -101,10 +102,12 @@ def scatter(
     Ps, Ns: (H, W, 3) camera space (OpenCV: x right, y down, z forward; Ds = Ps[..., 2] > 0 on
     surfaces), metres and unit normals; L: (H, W, 3) direct radiance incl. albedo; Rdiff: (H, W, 3)
     albedo in [0, 1]; Rscatt: (H, W, 3) mean free path, metres; obj: (H, W) int object index;
-    mask: (H, W) bool visibility; f_px: focal length in pixels.
+    mask: (H, W) bool visibility; f_px: focal length in pixels. Background values are ignored.
     """
-    H, W = mask.shape
     valid = mask & (obj >= 0)
+    Ps, Ns, L, Rdiff, Rscatt = (
+        np.where(valid[..., None], x, 0).astype(np.float32) for x in (Ps, Ns, L, Rdiff, Rscatt)
+    )
     d = mean_free_d(Rdiff, Rscatt)
     A = pixel_area(Ps, Ns, f_px).astype(np.float32)
     R = kernel_radius_px(Ps[..., 2], d, valid, f_px, energy, max_radius_px)
@@ -116,20 +119,18 @@ def scatter(
 def _neighbours(Ps: np.ndarray, LA: np.ndarray, d: np.ndarray, obj: np.ndarray, R: int):
     """(H, W, 3) sum over offsets 0 < max(|dy|, |dx|) <= R of R_i(r) A_j L_j, same object only.
 
-    Channel-first float32 planes, padded by R; objects -1 (background, padding) never match.
-    R_i(r) = t (1 + t^2) / (8 pi d_i r) with t = exp(-r / (3 d_i)): one exp per offset.
+    Inputs float32 and 0 off the objects; planes channel-first, padded by R; obj -1 (background,
+    padding) never matches a receiver. R_i(r) = t (1 + t^2) / (8 pi d_i r), t = exp(-r / (3 d_i)).
     """
     H, W = obj.shape
-    P = np.moveaxis(Ps.astype(np.float32), -1, 0)
-    Ppad = np.pad(P, ((0, 0), (R, R), (R, R)))
-    LApad = np.pad(
-        np.moveaxis(np.where(obj[..., None] >= 0, LA, 0), -1, 0), ((0, 0), (R, R), (R, R))
-    )
-    LApad = LApad.astype(np.float32)
+    pad = ((0, 0), (R, R), (R, R))
+    P = np.moveaxis(Ps, -1, 0)
+    Ppad = np.pad(P, pad)
+    LApad = np.pad(np.moveaxis(LA, -1, 0), pad)
     objpad = np.pad(obj, R, constant_values=-1)
     receiver = np.where(obj >= 0, obj, -2)
     dch = np.moveaxis(d, -1, 0)
-    a3 = (-1 / (3 * dch)).astype(np.float32)
+    a3 = -1 / (3 * dch)
     acc = np.zeros((3, H, W), np.float32)
     r = np.empty((H, W), np.float32)
     tmp = np.empty((H, W), np.float32)

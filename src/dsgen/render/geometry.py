@@ -31,14 +31,11 @@ class RenderScene:
             f"obj{i:05d}": _mesh(o.name, o.vertices, o.faces) for i, o in enumerate(scene.objects)
         }
         # Embree's fast mode lets rays through shared triangle edges. Pixel-centre rays hit such
-        # edges exactly (a floor quad's diagonal), so the G-buffer needs the robust mode; random
-        # Monte Carlo rays hit an edge with probability zero and take the fast (~25 %) one.
+        # edges exactly (a floor quad's diagonal), and so do thin-lens rays converging on them,
+        # so every ray uses the robust mode (about 25 % slower).
         self.mi_scene = mi.load_dict(
             {"type": "scene", "embree_use_robust_intersections": True, **shapes}
         )
-        """Robust intersections: for pixel-centre rays (attribute pass, probes)."""
-        self.mc_scene = mi.load_dict({"type": "scene", **shapes})
-        """The same shapes, fast intersections: for references' jittered and random rays."""
         ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0]) for s in shapes.values()]
         table = np.zeros(max(ids) + 1, np.uint32)
         table[ids] = np.arange(len(ids), dtype=np.uint32)

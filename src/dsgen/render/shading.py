@@ -66,14 +66,14 @@ def shade(
     position, intensity = jit.point(light.position), jit.color(light.intensity)
 
     def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
-        si = rs.mc_scene.ray_intersect(ray)
+        si = rs.mi_scene.ray_intersect(ray)
         hit = si.is_valid()
         wo = -ray.d
         n = facing(si.sh_frame.n, wo)
         mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
-        L, _ = direct_light(rs.mc_scene, si, n, wo, mat, position, intensity, hit)
+        L, _ = direct_light(rs.mi_scene, si, n, wo, mat, position, intensity, hit)
         if ambient > 0:
-            visible = occlusion(rs.mc_scene, si, n, sampler, ao_radius, ao_weighting, hit)
+            visible = occlusion(rs.mi_scene, si, n, sampler, ao_radius, ao_weighting, hit)
             L += jit.scalar(ambient) * mat.rdiff * visible
         return dr.select(hit, L, 0.0)
 
