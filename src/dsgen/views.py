@@ -127,7 +127,7 @@ def sample_material(rng: np.random.Generator, cfg: ViewConfig) -> Material:
     rspec = rng.uniform(0.0, 0.5) * rng.uniform(0.7, 1.0, 3)
     rdiff = rng.uniform(0.05, 1.0, 3) * (1.0 - rspec)
     rgloss = float(np.exp(rng.uniform(np.log(2.0), np.log(256.0))))
-    rscatt = np.exp(rng.uniform(np.log(0.005), np.log(0.2))) * rng.uniform(0.3, 1.0, 3)
+    rscatt = np.exp(rng.uniform(np.log(0.002), np.log(0.05))) * rng.uniform(0.3, 1.0, 3)
     texture = -1
     if cfg.textures and rng.random() < cfg.texture_prob:
         texture = int(rng.integers(cfg.textures))

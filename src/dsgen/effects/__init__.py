@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from dsgen.effects import ao, dof, multi
+from dsgen.effects import aa, ao, dof, multi, sss
 from dsgen.effects.base import EffectSpec
 
-EFFECTS: dict[str, EffectSpec] = {spec.name: spec for spec in (ao.SPEC, dof.SPEC, multi.SPEC)}
+EFFECTS: dict[str, EffectSpec] = {
+    spec.name: spec for spec in (ao.SPEC, dof.SPEC, aa.SPEC, sss.SPEC, multi.SPEC)
+}
 
 
 def get_effect(name: str) -> EffectSpec:
