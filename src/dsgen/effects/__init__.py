@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dsgen.effects import aa, ao, dof, multi, sss
+from dsgen.effects import aa, ao, dof, mb, multi, sss
 from dsgen.effects.base import EffectSpec
 
 EFFECTS: dict[str, EffectSpec] = {
-    spec.name: spec for spec in (ao.SPEC, dof.SPEC, aa.SPEC, sss.SPEC, multi.SPEC)
+    spec.name: spec for spec in (ao.SPEC, dof.SPEC, mb.SPEC, aa.SPEC, sss.SPEC, multi.SPEC)
 }
 
 

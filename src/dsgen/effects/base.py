@@ -34,9 +34,10 @@ class Range:
             return Range(float(text), float(text))
         lo, _, hi = str(text).partition(":")
         try:
-            return Range(float(lo), float(hi or lo))
+            bounds = float(lo), float(hi or lo)
         except ValueError:
             raise ValueError(f"expected a number or a range low:high, got {text!r}") from None
+        return Range(*bounds)
 
     def sample(self, rng: np.random.Generator) -> float:
         return self.lo if self.lo == self.hi else float(rng.uniform(self.lo, self.hi))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import drjit as dr
@@ -67,6 +68,12 @@ class MaterialTable:
             raise ValueError("materials use textures but the texture pool is empty")
         self.origins = origins
         self.textures = textures
+
+    def moved(self, origins: mi.Point3f) -> MaterialTable:
+        """The same materials on objects whose texture origins moved (textures move along)."""
+        table = copy.copy(self)
+        table.origins = origins
+        return table
 
     def lookup(self, obj: mi.UInt32, p: mi.Point3f, n: mi.Normal3f, active: mi.Bool) -> Hit:
         """Material at surface points `p` with geometric normals `n` on objects `obj`."""
