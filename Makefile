@@ -33,7 +33,7 @@ test: setup
 
 # Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
 bench: setup
-	$(PY) bench/bench_ao.py
+	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py
 
 # ruff check and format check.
 lint: setup

@@ -31,7 +31,7 @@ def render_attributes(
     """Every attribute the attribute pass can fill, as (H, W, C) float32 arrays (schema names),
     and 'object': (H, W) int32 object index, -1 on background (for effects, never stored)."""
     ray = pixel_centre_rays(camera)
-    si = rs.mi_scene.ray_intersect(ray)
+    si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent camera rays
     hit = si.is_valid()
     wo = -ray.d
     n = facing(si.sh_frame.n, wo)

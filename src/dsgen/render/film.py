@@ -98,7 +98,9 @@ def estimate(
         sampler.seed(seed + call, pixels * n)
         lane = dr.arange(mi.UInt32, pixels * n)
         rays = sample_rays(camera, lane // n, lane % n + done, spp, sampler, lens, subpixel)
-        value = dr.block_sum(radiance(rays, sampler), n)
+        value = radiance(rays, sampler)
+        dr.eval(value)  # one kernel for all three channels, not one per channel
+        value = dr.block_sum(value, n)
         total += np.stack([np.array(value.x), np.array(value.y), np.array(value.z)], axis=1)
         done, call = done + n, call + 1
     return (total / spp).reshape(camera.height, camera.width, 3).astype(np.float32)

@@ -96,7 +96,7 @@ class RayProbe:
             max(1, self.size * camera.height // camera.width),
         )
         ray = pixel_centre_rays(small)
-        return ray, self.mi_scene.ray_intersect(ray)
+        return ray, self.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
 
     def view(self, camera: Camera) -> tuple[float, float]:
         ray, si = self._cast(camera)
@@ -111,5 +111,5 @@ class RayProbe:
         light = jit.point(position)
         n = dr.select(dr.dot(si.n, ray.d) > 0, -si.n, si.n)
         facing = hit & (dr.dot(n, light - si.p) > 0)
-        lit = facing & ~self.mi_scene.ray_test(si.spawn_ray_to(light), facing)
+        lit = facing & ~self.mi_scene.ray_test(si.spawn_ray_to(light), True, facing)
         return int(dr.count(lit)[0]) / max(int(dr.count(hit)[0]), 1)

@@ -35,10 +35,10 @@ class TexturePool:
             wrap_mode=dr.WrapMode.Repeat,
         )
 
-    def eval(self, layer: mi.Float, uv: mi.Point2f) -> mi.Color3f:
+    def eval(self, layer: mi.Float, uv: mi.Point2f, active: mi.Bool) -> mi.Color3f:
         # z at a layer's centre weights that layer alone, so layers never blend.
         z = (layer + 0.5) / max(self.count, 1)
-        return mi.Color3f(self.texture.eval(mi.Point3f(uv.x, uv.y, z)))
+        return mi.Color3f(self.texture.eval(mi.Point3f(uv.x, uv.y, z), active))
 
 
 def box_uv(p: mi.Point3f, n: mi.Normal3f, origin: mi.Point3f, tile: mi.Float) -> mi.Point2f:
@@ -82,7 +82,7 @@ class MaterialTable:
         textured = active & (layer >= 0)
         origin = dr.gather(mi.Point3f, self.origins, obj, textured)
         uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
-        rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv), rdiff)
+        rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv, textured), rdiff)
         return Hit(
             rdiff,
             dr.gather(mi.Color3f, self.rspec, obj, active),

@@ -47,7 +47,8 @@ def direct_light(
     wi = to_light * dr.rsqrt(dist2)
     cos = dr.dot(n, wi)
     lit = active & (cos > 0)
-    lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), lit)
+    # Shadow rays towards one point are coherent too; Embree's coherent mode is ~5x faster.
+    lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), True, lit)
     f, fd = phong(hit, n, wi, wo)
     scale = cos / dist2 * intensity
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
@@ -66,7 +67,7 @@ def shade(
     position, intensity = jit.point(light.position), jit.color(light.intensity)
 
     def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
-        si = rs.mi_scene.ray_intersect(ray)
+        si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
         hit = si.is_valid()
         wo = -ray.d
         n = facing(si.sh_frame.n, wo)

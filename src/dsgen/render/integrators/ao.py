@@ -54,7 +54,7 @@ class AOIntegrator(mi.SamplingIntegrator):
             )
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
-        si = scene.ray_intersect(mi.Ray3f(ray), active)
+        si = scene.ray_intersect(mi.Ray3f(ray), mi.RayFlags.All, True, active)  # coherent
         hit = active & si.is_valid()
         n = dr.select(dr.dot(si.sh_frame.n, ray.d) > 0, -si.sh_frame.n, si.sh_frame.n)
         visible = occlusion(scene, si, n, sampler, self.radius, self.weighting, hit)
