@@ -89,7 +89,7 @@ def main() -> None:
         sampler.seed(0, n)
         lane = dr.arange(mi.UInt32, n)
         ray = sample_rays(view.camera, lane // spp, lane % spp, spp, sampler, None, "centre")
-        si = rs.mi_scene.ray_intersect(ray)
+        si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent, as dsgen_ao
         local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
         occ = si.spawn_ray(mi.Frame3f(si.sh_frame.n).to_world(local))
         occ.maxt = 1.0

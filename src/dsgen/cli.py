@@ -166,7 +166,9 @@ def effects():
 
 
 def _show(value) -> str:
-    return f"{value[0]:g}:{value[1]:g}" if isinstance(value, list) else str(value)
+    if isinstance(value, list):
+        return f"{value[0]:g}" if value[0] == value[1] else f"{value[0]:g}:{value[1]:g}"
+    return str(value)
 
 
 @scenes_app.command("list")
