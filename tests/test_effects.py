@@ -85,7 +85,9 @@ def test_every_effect_declares_a_paper_row():
     rows = {e.name: (e.mono, e.u0, e.levels, e.kernel) for e in EFFECTS.values()}
     assert rows["ao"] == (True, 8, 6, 3) and rows["aa"] == (True, 8, 1, 5)
     assert rows["dof"] == rows["mb"] == rows["sss"] == (True, 16, 5, 3)
-    assert rows["multi"] == (False, 16, 5, 3)
+    assert rows["multi"] == (False, 16, 5, 3) and rows["gi"] == (True, 16, 5, 3)
+    assert rows["ibl"] == (False, 300, 1, 1) and rows["do"] == (False, 16, 5, 3)
+    assert {e.name for e in EFFECTS.values() if e.bakes_environment} == {"ibl", "do"}
     for e in EFFECTS.values():
         assert all(n in ATTRIBUTES for n in e.inputs) and e.reference in REFERENCES
         assert all(ATTRIBUTES[n].filled_by == "effect" for n in e.fills)
@@ -128,6 +130,53 @@ def test_effects_command_lists_every_effect_and_its_parameters():
     for name in EFFECTS:
         assert f"\n{name} " in "\n" + result.output
     assert "--param coc=0:16" in result.output and "--param radius=1.0" in result.output
+
+
+def test_environment_map_is_recorded_with_its_checksum(recipe, tmp_path, mi):
+    import hashlib
+
+    from dsgen.render.run import render_dataset
+    from dsgen.scene import envmaps
+
+    cfg = RenderConfig(
+        effect="ibl",
+        scenes=(str(recipe),),
+        views=1,
+        test_views=0,
+        val_fraction=0.0,
+        res=16,
+        spp=2,
+        params={"envmap": "sky"},
+    )
+    meta = render_dataset(cfg, tmp_path / "i", show_progress=False).manifest
+    path = envmaps.resolve("sky").resolve()
+    assert meta["files"]["envmap"] == {
+        "path": str(path),
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+    }
+    result = CliRunner().invoke(
+        app,
+        [
+            "render",
+            "--effect",
+            "do",
+            "--envmap",
+            "moon",
+            "--scenes",
+            str(recipe),
+            "--out",
+            str(tmp_path / "x"),
+        ],
+    )
+    assert result.exit_code == 2 and "environment map 'moon' not found" in result.output
+    assert "sky, studio" in result.output
+
+
+def test_builtin_envmaps_are_what_the_generator_makes(tmp_path):
+    from dsgen.scene import envmaps
+
+    for path in envmaps.write_builtin(tmp_path):
+        assert path.read_bytes() == (envmaps.builtin_dir() / path.name).read_bytes(), path.name
 
 
 def test_effect_parameters_are_recorded_per_view(recipe, tmp_path, mi):

@@ -39,7 +39,7 @@ def _opt(help: str, **kw):
 
 @app.command()
 def render(
-    effect: Annotated[str, _opt("Effect to render: ao, dof, mb, aa, sss, multi.")],
+    effect: Annotated[str, _opt("Effect: ao, gi, dof, mb, sss, aa, multi, ibl, do.")],
     out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
     views: Annotated[int, _opt("Base views per train scene (train + val).")] = 1000,
     test_views: Annotated[int, _opt("Base views per test scene.")] = 250,
@@ -72,6 +72,10 @@ def render(
     ] = None,
     ao_radius: Annotated[float | None, _opt("AO radius, metres (ao, multi; default 1).")] = None,
     ao_weighting: Annotated[str | None, _opt("AO weighting: cosine or uniform.")] = None,
+    gi_radius: Annotated[float | None, _opt("GI bounce radius, metres (default 2).")] = None,
+    envmap: Annotated[
+        str | None, _opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
+    ] = None,
     variant: Annotated[
         str | None, _opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
     ] = None,
@@ -85,7 +89,13 @@ def render(
         params = parse_params(param or [])
     except ValueError as e:
         _fail(e)
-    for name, value in (("radius", ao_radius), ("weighting", ao_weighting)):
+    aliases = (
+        ("radius", ao_radius),
+        ("weighting", ao_weighting),
+        ("radius", gi_radius),
+        ("envmap", envmap),
+    )
+    for name, value in aliases:
         if value is not None:
             params[name] = value
     cfg = RenderConfig(
@@ -169,6 +179,17 @@ def _show(value) -> str:
     if isinstance(value, list):
         return f"{value[0]:g}" if value[0] == value[1] else f"{value[0]:g}:{value[1]:g}"
     return str(value)
+
+
+@app.command("envmaps")
+def write_envmaps(
+    out: Annotated[Path, _opt("Folder to write the built-in maps into.")] = Path("textures/env"),
+):
+    """(Re)generate the built-in procedural environment maps (sky, studio) as EXR files."""
+    from dsgen.scene.envmaps import write_builtin
+
+    for path in write_builtin(out):
+        typer.echo(str(path))
 
 
 @scenes_app.command("list")

@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
-from dsgen.effects import aa, ao, dof, mb, multi, sss
+from dsgen.effects import aa, ao, dof, gi, ibl, mb, multi, sss
+from dsgen.effects import do as do_
 from dsgen.effects.base import EffectSpec
 
 EFFECTS: dict[str, EffectSpec] = {
-    spec.name: spec for spec in (ao.SPEC, dof.SPEC, mb.SPEC, aa.SPEC, sss.SPEC, multi.SPEC)
+    spec.name: spec
+    for spec in (
+        ao.SPEC,
+        gi.SPEC,
+        dof.SPEC,
+        mb.SPEC,
+        sss.SPEC,
+        aa.SPEC,
+        multi.SPEC,
+        ibl.SPEC,
+        do_.SPEC,
+    )
 }
 
 

@@ -31,6 +31,18 @@ class RenderReport:
     """Seconds inside Mitsuba calls: probe rays, attribute pass, reference."""
 
 
+def input_files(params: dict) -> dict[str, dict]:
+    """Path and sha256 of every file an effect parameter names (the environment map)."""
+    from dsgen.scene import envmaps
+    from dsgen.storage.shards import sha256
+
+    files = {}
+    if "envmap" in params:
+        path = envmaps.resolve(params["envmap"]).resolve()
+        files["envmap"] = {"path": str(path), "sha256": sha256(path)}
+    return files
+
+
 def check_out(out: Path) -> None:
     """Refuse an output path that exists and is not a folder."""
     if out.exists() and not out.is_dir():
@@ -95,6 +107,7 @@ def render_dataset(
         scenes=splits,
         shards=[t.shard for t in all_tasks],
         versions={"dsgen": __version__, "mitsuba": mi.__version__, "variant": renderer.variant},
+        files=input_files(cfg.params),
     )
     return RenderReport(
         meta, sum(t.count for t in todo), time.perf_counter() - start, renderer.render_seconds

@@ -25,7 +25,7 @@ def phong(
     hit: Hit, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f
 ) -> tuple[mi.Color3f, mi.Color3f]:
     """(full, diffuse-only) BRDF values for unit normal n, unit light dir wi, unit view dir wo."""
-    r = 2 * dr.dot(n, wi) * n - wi
+    r = reflect(wi, n)
     lobe = dr.power(dr.maximum(dr.dot(r, wo), 0.0), hit.rgloss)
     diffuse = hit.rdiff * dr.inv_pi
     return diffuse + hit.rspec * (hit.rgloss + 2) * (0.5 * dr.inv_pi) * lobe, diffuse
@@ -79,3 +79,37 @@ def shade(
         return dr.select(hit, L, 0.0)
 
     return radiance
+
+
+def reflect(w: mi.Vector3f, n: mi.Vector3f) -> mi.Vector3f:
+    """Mirror of direction w about the unit normal n."""
+    return 2 * dr.dot(n, w) * n - w
+
+
+def diffuse_share(hit: Hit) -> mi.Float:
+    """Chance of sampling the diffuse lobe: its share of the mean albedo (1 without specular)."""
+    d, s = dr.mean(hit.rdiff), dr.mean(hit.rspec)
+    return dr.select(d + s > 0, d / (d + s), 1.0)
+
+
+def phong_sample(hit: Hit, n: mi.Vector3f, wo: mi.Vector3f, u: mi.Float, u2: mi.Point2f):
+    """A direction wi from the lobe mixture: cosine around n, or cos^n around the mirror of wo."""
+    lobe = mi.Frame3f(reflect(wo, n))
+    cos_a = dr.power(u2.x, 1.0 / (hit.rgloss + 1))
+    sin_a = dr.safe_sqrt(1 - cos_a * cos_a)
+    s, c = dr.sincos(dr.two_pi * u2.y)
+    specular = lobe.to_world(mi.Vector3f(sin_a * c, sin_a * s, cos_a))
+    diffuse = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(u2))
+    return dr.select(u < diffuse_share(hit), diffuse, specular)
+
+
+def phong_pdf(hit: Hit, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f) -> mi.Float:
+    """Solid-angle density of `phong_sample` giving wi; 0 below the surface."""
+    pd = diffuse_share(hit)
+    cos = dr.dot(n, wi)
+    spec = (
+        (hit.rgloss + 1)
+        * (0.5 * dr.inv_pi)
+        * dr.power(dr.maximum(dr.dot(reflect(wo, n), wi), 0.0), hit.rgloss)
+    )
+    return dr.select(cos > 0, pd * cos * dr.inv_pi + (1 - pd) * spec, 0.0)

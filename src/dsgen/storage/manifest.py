@@ -27,6 +27,7 @@ def write(
     scenes: dict[str, list[str]],
     shards: list[str],
     versions: dict[str, str],
+    files: dict[str, dict] | None = None,
 ) -> dict:
     """Write the manifest for the complete shards among `shards` (paths relative to `out`)."""
     entries, missing = [], []
@@ -46,6 +47,7 @@ def write(
         "reference": {reference.name: reference.exr_channels},
         "scenes": scenes,
         "versions": versions,
+        "files": files or {},
         "config": config,
         "complete": not missing,
         "missing_shards": missing,

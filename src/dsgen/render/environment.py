@@ -1,0 +1,92 @@
+"""An environment map on the device: bilinear lookup by direction and importance sampling.
+
+Lat-long convention of `dsgen.scene.envmaps` (Mitsuba's): u = atan2(d.x, -d.z) / 2 pi, v = acos(d.y)
+/ pi. Sampling picks a pixel with probability proportional to luminance * sin(theta) (plus a small
+floor, so that every direction the bilinear lookup can light has a density), then a uniform point
+in it; the density per solid angle is p_pixel * W * H / (2 pi^2 sin(theta)).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+FLOOR = 1e-3
+"""Share of the mean luminance added to every pixel's sampling weight."""
+
+
+def load(path: Path) -> np.ndarray:
+    """(H, W, 3) float32 linear RGB from an .exr or .hdr file (Mitsuba's reader)."""
+    try:
+        image = np.array(
+            mi.Bitmap(str(path)).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, False)
+        )
+    except RuntimeError as e:
+        raise ValueError(
+            f"cannot read environment map '{path}': {str(e).splitlines()[0]}"
+        ) from None
+    if image.ndim != 3 or image.shape[1] < 2 or not np.all(np.isfinite(image)):
+        raise ValueError(f"environment map '{path}' must be a finite RGB lat-long image")
+    return image.astype(np.float32)
+
+
+class Environment:
+    """Radiance arriving from infinitely far away, by world direction."""
+
+    def __init__(self, image: np.ndarray):
+        self.height, self.width = image.shape[:2]
+        self.data = mi.Float(np.ascontiguousarray(image, np.float32).ravel())
+        lum = image @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+        sin_theta = np.sin((np.arange(self.height) + 0.5) / self.height * np.pi)[:, None]
+        weight = (np.maximum(lum, 0) + FLOOR * max(lum.mean(), 1e-6)) * sin_theta
+        self.distribution = mi.DiscreteDistribution(mi.Float(weight.ravel().astype(np.float32)))
+
+    def _pixel(self, i: mi.UInt32, j: mi.UInt32) -> mi.Color3f:
+        index = (i * self.width + j % self.width) * 3
+        return mi.Color3f(
+            dr.gather(mi.Float, self.data, index),
+            dr.gather(mi.Float, self.data, index + 1),
+            dr.gather(mi.Float, self.data, index + 2),
+        )
+
+    def eval(self, d: mi.Vector3f) -> mi.Color3f:
+        """Bilinear radiance from world direction d: wraps around in u, clamps at the poles."""
+        u = dr.atan2(d.x, -d.z) * dr.inv_two_pi
+        u -= dr.floor(u)
+        v = dr.safe_acos(d.y) * dr.inv_pi
+        x = u * self.width - 0.5
+        y = dr.clip(v * self.height - 0.5, 0.0, self.height - 1.0)
+        x0, y0 = dr.floor(x), dr.floor(y)
+        fx, fy = x - x0, y - y0
+        j0 = mi.UInt32(mi.Int32(x0) + self.width)  # x0 >= -1: shift to stay non-negative
+        i0 = mi.UInt32(y0)
+        i1 = dr.minimum(i0 + 1, self.height - 1)
+        top = self._pixel(i0, j0) * (1 - fx) + self._pixel(i0, j0 + 1) * fx
+        bottom = self._pixel(i1, j0) * (1 - fx) + self._pixel(i1, j0 + 1) * fx
+        return top * (1 - fy) + bottom * fy
+
+    def sample(self, u: mi.Point2f, active: mi.Bool) -> tuple[mi.Vector3f, mi.Float]:
+        """(world direction, solid-angle density) of an importance-sampled direction."""
+        index, rest = self.distribution.sample_reuse(u.x, active)
+        i, j = index // self.width, index % self.width
+        uu = (mi.Float(j) + rest) / self.width
+        vv = (mi.Float(i) + u.y) / self.height
+        theta, phi = vv * dr.pi, uu * dr.two_pi
+        sin_t, cos_t = dr.sincos(theta)
+        sin_p, cos_p = dr.sincos(phi)
+        d = mi.Vector3f(sin_p * sin_t, cos_t, -cos_p * sin_t)
+        return d, self.pdf(d, active)
+
+    def pdf(self, d: mi.Vector3f, active: mi.Bool) -> mi.Float:
+        """Solid-angle density of `sample` producing direction d."""
+        u = dr.atan2(d.x, -d.z) * dr.inv_two_pi
+        u -= dr.floor(u)
+        v = dr.safe_acos(d.y) * dr.inv_pi
+        j = dr.minimum(mi.UInt32(u * self.width), self.width - 1)
+        i = dr.minimum(mi.UInt32(v * self.height), self.height - 1)
+        pmf = self.distribution.eval_pmf_normalized(i * self.width + j, active)
+        sin_theta = dr.maximum(dr.sqrt(dr.maximum(1 - d.y * d.y, 0.0)), 1e-6)
+        return pmf * (self.width * self.height) / (2 * dr.pi * dr.pi * sin_theta)

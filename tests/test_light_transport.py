@@ -1,0 +1,220 @@
+"""gi, do, ibl and the one Phong BRDF: closed forms, furnaces and Mitsuba's path tracer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from dsgen.camera import Camera, look_at
+from dsgen.scene import envmaps
+from dsgen.scene.model import Material, PointLight, Scene, SceneObject
+from tests.conftest import box, floor_and_wall, view_context
+
+
+def random_dirs(rng, n, up=None):
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    if up is not None:
+        v *= np.sign(v @ up)[:, None]
+    return v
+
+
+def hit_of(mi, rdiff, rspec, rgloss, n):
+    from dsgen.render.materials import Hit
+
+    return Hit(mi.Color3f(*rdiff), mi.Color3f(*rspec), mi.Float(rgloss), mi.Color3f(0.0))
+
+
+def vec(mi, a):
+    return mi.Vector3f(*(np.ascontiguousarray(a[:, i], np.float32) for i in range(3)))
+
+
+@pytest.mark.parametrize("rgloss", [1.0, 10.0, 200.0])
+def test_phong_is_reciprocal_and_loses_energy_in_a_white_furnace(mi, rgloss):
+    from dsgen.render.shading import phong
+
+    rng = np.random.default_rng(0)
+    up = np.array([0.0, 0.0, 1.0])
+    k = 1 << 18
+    hit = hit_of(mi, (0.4, 0.4, 0.4), (0.6, 0.6, 0.6), rgloss, k)
+    n = mi.Vector3f(0, 0, 1)
+    a, b = vec(mi, random_dirs(rng, k, up)), vec(mi, random_dirs(rng, k, up))
+    fab, _ = phong(hit, n, a, b)
+    fba, _ = phong(hit, n, b, a)
+    np.testing.assert_allclose(np.array(fab), np.array(fba), rtol=1e-4, atol=1e-6)
+    # Albedo for a few outgoing directions: integral of f cos over the hemisphere (uniform MC).
+    for theta in (0.0, 0.6, 1.2):
+        wo = np.array([np.sin(theta), 0.0, np.cos(theta)])
+        wi = random_dirs(rng, k, up)
+        f, _ = phong(hit, n, vec(mi, wi), vec(mi, np.tile(wo, (k, 1))))
+        albedo = (np.array(f)[0] * wi[:, 2]).mean() * 2 * np.pi
+        assert albedo <= 1.0 + 3e-3 and albedo > 0.35, (theta, albedo)
+
+
+def test_phong_sampling_density_matches_its_pdf(mi):
+    from dsgen.render.shading import phong_pdf, phong_sample
+
+    k = 1 << 20
+    hit = hit_of(mi, (0.3, 0.3, 0.3), (0.5, 0.5, 0.5), 30.0, k)
+    n = mi.Vector3f(0, 0, 1)
+    wo = mi.Vector3f(0.5, 0.0, float(np.sqrt(0.75)))
+    sampler = mi.load_dict({"type": "independent"})
+    sampler.seed(0, k)
+    wi = phong_sample(hit, n, wo, sampler.next_1d(), sampler.next_2d())
+    # The pdf integrates to 1 over the hemisphere...
+    rng = np.random.default_rng(1)
+    u = vec(mi, random_dirs(rng, k, np.array([0, 0, 1.0])))
+    assert abs(np.array(phong_pdf(hit, n, wo, u)).mean() * 2 * np.pi - 1) < 0.02
+    # ...and E[g / pdf] over samples equals the uniform estimate of the integral of g.
+    g = lambda d: np.maximum(np.array(d.z), 0) ** 3  # noqa: E731
+    is_est = (g(wi) / np.maximum(np.array(phong_pdf(hit, n, wo, wi)), 1e-12)).mean()
+    uni_est = g(u).mean() * 2 * np.pi
+    assert abs(is_est / uni_est - 1) < 0.02, (is_est, uni_est)
+
+
+def ply_shapes(mi, tmp_path, objects, colours):
+    shapes = {}
+    for o, c in zip(objects, colours, strict=True):
+        path = tmp_path / f"{o.name}.ply"
+        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
+        shapes[o.name] = {
+            "type": "ply",
+            "filename": str(path),
+            "face_normals": True,
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
+        }
+    return shapes
+
+
+def blocks(a, k=4):
+    h, w = a.shape[:2]
+    return a.reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+
+
+def test_gi_is_mitsubas_second_bounce(mi, tmp_path):
+    from dsgen.effects.gi import GIParams, make_renderer
+    from dsgen.render.sensor import sensor_dict
+
+    objects = [
+        box((8, 1, 8), (0, -0.5, 0), "floor"),
+        box((1.2, 1.2, 1.2), (-0.5, 0.6, 0), "crate"),
+        box((8, 4, 1), (0, 2, -2), "wall"),
+    ]
+    colours = [(0.8, 0.8, 0.8), (0.9, 0.2, 0.1), (0.2, 0.5, 0.9)]
+    mats = [Material(c, (0.0, 0.0, 0.0), 1.0) for c in colours]
+    cam = Camera(look_at([1.5, 1.6, 3.0], [0, 0.5, 0]), 55.0, 48, 48)
+    light = PointLight((1.0, 2.5, 1.0), (20.0, 20.0, 20.0))
+    ctx = view_context(Scene("gi", "train", objects), cam, light, mats, spp=2048, seed=3)
+    ours = ctx.attributes["Rdiff"] * make_renderer(GIParams(radius=1e4))(ctx).reference
+    scene = mi.load_dict(
+        {
+            "type": "scene",
+            **ply_shapes(mi, tmp_path, objects, colours),
+            "light": {
+                "type": "point",
+                "position": list(light.position),
+                "intensity": {"type": "rgb", "value": list(light.intensity)},
+            },
+        }
+    )
+    sensor = mi.load_dict(sensor_dict(cam))
+
+    def path(depth, seed):
+        integ = mi.load_dict({"type": "path", "max_depth": depth})
+        return np.array(mi.render(scene, sensor=sensor, integrator=integ, spp=2048, seed=seed))
+
+    theirs = path(3, 1) - path(2, 2)
+    assert abs(ours.mean() / theirs.mean() - 1) < 0.03, (ours.mean(), theirs.mean())
+    rel = np.abs(blocks(ours) - blocks(theirs)) / (blocks(theirs) + 0.01)
+    assert np.median(rel) < 0.05, np.median(rel)
+    tiny = ctx.attributes["Rdiff"] * make_renderer(GIParams(radius=1e-4))(ctx).reference
+    assert tiny.mean() < 1e-3 * ours.mean()  # no radius, no bounce
+
+
+def constant_env(tmp_path, c) -> str:
+    path = tmp_path / "constant.exr"
+    envmaps.write_exr(path, np.broadcast_to(np.asarray(c, np.float32), (16, 32, 3)).copy())
+    return str(path)
+
+
+def test_do_under_a_constant_sky_is_c_times_ao(mi, tmp_path):
+    from dsgen.effects import ao
+    from dsgen.effects.do import DOParams, make_renderer
+
+    cam = Camera(look_at([-1.0, 1.2, 1.5], [0.3, 0.2, 0.0]), 50.0, 24, 24)
+    mats = [Material((0.5, 0.5, 0.5), (0, 0, 0), 1.0)] * 2
+    ctx = view_context(floor_and_wall(0.5), cam, PointLight((0, 2, 0), (1, 1, 1)), mats, 2048)
+    c = (0.5, 1.0, 2.0)
+    do = make_renderer(DOParams(radius=1.0, envmap=constant_env(tmp_path, c)))(ctx).reference
+    occlusion = ao.make_renderer(ao.AOParams(radius=1.0))(ctx).reference
+    expected = np.asarray(c) * occlusion
+    assert np.abs(do - expected).max() < 0.06 and abs((do - expected).mean()) < 0.005
+    assert occlusion.min() < 0.8
+
+
+def sphere_scene() -> Scene:
+    s = trimesh.creation.icosphere(4, 1.0)
+    return Scene("ball", "train", [SceneObject("ball", s.vertices, s.faces)])
+
+
+def ibl_reference(mi, env_path, mat, spp, seed=0, width=32):
+    from dsgen.effects.ibl import IBLParams, make_renderer
+
+    cam = Camera(look_at([0, 0.8, 3.2], [0, 0, 0]), 45.0, width, width)
+    ctx = view_context(sphere_scene(), cam, PointLight((0, 5, 0), (1, 1, 1)), [mat], spp, seed)
+    return make_renderer(IBLParams(envmap=env_path))(ctx).reference, ctx, cam
+
+
+def test_ibl_white_furnace_is_one(mi, tmp_path):
+    white = Material((1.0, 1.0, 1.0), (0.0, 0.0, 0.0), 1.0)
+    ref, ctx, _ = ibl_reference(mi, constant_env(tmp_path, (1, 1, 1)), white, 512)
+    m = ctx.attributes["mask"][..., 0] > 0
+    assert m.sum() > 200
+    np.testing.assert_allclose(ref[m].mean(), 1.0, atol=5e-3)
+    assert np.abs(ref[m] - 1).max() < 0.1
+
+
+def smooth_sky(tmp_path) -> str:
+    path = tmp_path / "smooth_sky.exr"
+    envmaps.write_exr(path, envmaps.sky(64, sun_radiance=0.0))
+    return str(path)
+
+
+def test_ibl_diffuse_agrees_with_mitsuba_envmap_path_tracer(mi, tmp_path):
+    from dsgen.render.sensor import sensor_dict
+
+    rdiff = (0.8, 0.6, 0.4)
+    env = smooth_sky(tmp_path)
+    ours, ctx, cam = ibl_reference(mi, env, Material(rdiff, (0, 0, 0), 1.0), 1024, width=48)
+    s = sphere_scene().objects[0]
+    scene = mi.load_dict(
+        {
+            "type": "scene",
+            **ply_shapes(mi, tmp_path, [s], [rdiff]),
+            "sky": {"type": "envmap", "filename": env},
+        }
+    )
+    path = mi.load_dict({"type": "path", "max_depth": 2, "hide_emitters": True})
+    theirs = np.array(
+        mi.render(scene, sensor=mi.load_dict(sensor_dict(cam)), integrator=path, spp=1024, seed=1)
+    )
+    m = ctx.attributes["mask"][..., 0] > 0
+    inner = m & np.roll(m, 1, 0) & np.roll(m, -1, 0) & np.roll(m, 1, 1) & np.roll(m, -1, 1)
+    ratio = ours[inner].mean(0) / theirs[inner].mean(0)
+    np.testing.assert_allclose(ratio, 1.0, atol=0.03)
+    rel = np.abs(ours[inner] - theirs[inner]) / theirs[inner]
+    assert np.median(rel) < 0.05
+
+
+def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
+    glossy = Material((0.2, 0.2, 0.2), (0.7, 0.7, 0.7), 60.0)
+    env = smooth_sky(tmp_path)
+    truth, ctx, _ = ibl_reference(mi, env, glossy, 4096, seed=99)
+    m = ctx.attributes["mask"][..., 0] > 0
+    err = {}
+    for spp in (16, 256):
+        est, _, _ = ibl_reference(mi, env, glossy, spp, seed=7)
+        err[spp] = np.sqrt(np.mean((est[m] - truth[m]) ** 2))
+    # sqrt(16) = 4, less a little for the noise left in the 4096-spp truth.
+    assert 3.0 < err[16] / err[256] < 4.6, err
