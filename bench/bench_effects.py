@@ -4,6 +4,8 @@
    warm-up view that compiles the kernels), and the share spent in the reference.
 2. The dof reference vs. Mitsuba's `thinlens` sensor + `direct` integrator (1 emitter sample, no
    BSDF samples: one shadow ray per sample, as ours) on the same scene, lens and spp, diffuse.
+3. The gi reference (one bounce, unlimited radius) vs. Mitsuba's `path` integrator with
+   max_depth 3 at the same spp on the same scene (diffuse), and the bounce radiance they agree on.
 """
 
 from __future__ import annotations
@@ -53,15 +55,13 @@ def per_view(effect: str, tmp: Path) -> tuple[float, float, int]:
     return report.wall_s / VIEWS, float(reference), get_effect(effect).spp
 
 
-def dof_vs_mitsuba(tmp: Path) -> None:
+def diffuse_view(tmp: Path):
+    """courtyard's view 0 with diffuse untextured materials, as dsgen and as a Mitsuba scene."""
     import mitsuba as mi
 
-    from dsgen.effects.base import Range, ViewContext
-    from dsgen.effects.dof import DoFParams, render_through_lens
     from dsgen.render.attributes import render_attributes
     from dsgen.render.geometry import RenderScene
     from dsgen.render.materials import MaterialTable, TexturePool
-    from dsgen.render.sensor import sensor_dict
     from dsgen.scene import recipe
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
@@ -70,25 +70,12 @@ def dof_vs_mitsuba(tmp: Path) -> None:
     view = sample_view(
         scene, 0, 0, ViewConfig(width=256, height=256), rs.probe, SurfaceSampler(scene)
     )
-    # Diffuse and untextured, so that Mitsuba's `diffuse` BSDF shades the same.
     diffuse = [dataclasses.replace(m, rspec=(0.0, 0.0, 0.0), texture=-1) for m in view.materials]
     view = dataclasses.replace(view, materials=diffuse)
     table = MaterialTable(diffuse, rs.origins, TexturePool(np.zeros((0, 1, 1, 3))))
     attributes = render_attributes(rs, view.camera, view.light, table)
-    spp = 256
-    ctx = ViewContext(rs, view, table, attributes, spp, np.random.default_rng(0))
-    params = DoFParams(coc=Range(8, 8))
-    out = render_through_lens(ctx, params)
-    F, R = out.params["focus_distance"], out.params["aperture_radius"]
-    fixed = DoFParams(coc=Range(8, 8), focus=str(F))
-
-    def ours():
-        return render_through_lens(
-            ViewContext(rs, view, table, attributes, spp, np.random.default_rng(0)), fixed
-        ).reference
-
     shapes = {}
-    for k, (o, m) in enumerate(zip(scene.objects, view.materials, strict=True)):
+    for k, (o, m) in enumerate(zip(scene.objects, diffuse, strict=True)):
         path = tmp / f"o{k}.ply"
         trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
         shapes[f"o{k}"] = {
@@ -106,6 +93,29 @@ def dof_vs_mitsuba(tmp: Path) -> None:
     mi_scene = mi.load_dict(
         {"type": "scene", "embree_use_robust_intersections": True, **shapes, "light": light}
     )
+    return rs, view, table, attributes, mi_scene
+
+
+def dof_vs_mitsuba(tmp: Path) -> None:
+    import mitsuba as mi
+
+    from dsgen.effects.base import Range, ViewContext
+    from dsgen.effects.dof import DoFParams, render_through_lens
+    from dsgen.render.sensor import sensor_dict
+
+    rs, view, table, attributes, mi_scene = diffuse_view(tmp)
+    spp = 256
+
+    def context():
+        return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(0))
+
+    lens = render_through_lens(context(), DoFParams(coc=Range(8, 8))).params
+    F, R = lens["focus_distance"], lens["aperture_radius"]
+    fixed = DoFParams(coc=Range(8, 8), focus=str(F))
+
+    def ours():
+        return render_through_lens(context(), fixed).reference
+
     sensor = sensor_dict(view.camera)
     sensor.update({"type": "thinlens", "aperture_radius": R, "focus_distance": F})
     sensor = mi.load_dict(sensor)
@@ -117,9 +127,43 @@ def dof_vs_mitsuba(tmp: Path) -> None:
     t_ours, t_theirs = best_of(ours, 3), best_of(theirs, 3)
     print(f"\n## 2. dof reference vs Mitsuba thinlens + direct ({SCENE}, 256x256, {spp} spp)")
     print(f"dsgen dof reference                            {t_ours:6.3f} s")
-    print(f"mitsuba thinlens + direct (diffuse BSDFs)     {t_theirs:6.3f} s")
+    print(f"mitsuba thinlens + direct (diffuse BSDFs)      {t_theirs:6.3f} s")
     print(f"ratio dsgen / mitsuba                          {t_ours / t_theirs:6.2f}")
     print(f"mean radiance ratio (same scene, diffuse)      {ours().mean() / theirs().mean():6.3f}")
+
+
+def gi_vs_mitsuba(tmp: Path) -> None:
+    import mitsuba as mi
+
+    from dsgen.effects.base import ViewContext
+    from dsgen.effects.gi import GIParams, make_renderer
+    from dsgen.render.sensor import sensor_dict
+
+    rs, view, table, attributes, mi_scene = diffuse_view(tmp)
+    spp = 256
+    render = make_renderer(GIParams(radius=1e4))
+
+    def ours():
+        ctx = ViewContext(rs, view, table, attributes, spp, np.random.default_rng(0))
+        return render(ctx).reference
+
+    sensor = mi.load_dict(sensor_dict(view.camera))
+    path3 = mi.load_dict({"type": "path", "max_depth": 3})
+    path2 = mi.load_dict({"type": "path", "max_depth": 2})
+
+    def theirs(integrator=path3, seed=0):
+        return np.array(
+            mi.render(mi_scene, sensor=sensor, integrator=integrator, spp=spp, seed=seed)
+        )
+
+    t_ours, t_theirs = best_of(ours, 3), best_of(theirs, 3)
+    bounce_ours = (attributes["Rdiff"] * ours()).mean()
+    bounce_theirs = (theirs(path3, 1) - theirs(path2, 2)).mean()
+    print(f"\n## 3. gi reference vs Mitsuba path, max_depth 3 ({SCENE}, 256x256, {spp} spp)")
+    print(f"dsgen gi reference (one bounce)                {t_ours:6.3f} s")
+    print(f"mitsuba path max_depth 3 (diffuse BSDFs)       {t_theirs:6.3f} s")
+    print(f"ratio dsgen / mitsuba                          {t_ours / t_theirs:6.2f}")
+    print(f"bounce radiance ratio: Rdiff*gi / (path3-path2) {bounce_ours / bounce_theirs:6.3f}")
 
 
 def main() -> None:
@@ -138,6 +182,7 @@ def main() -> None:
                 f"   [{time.perf_counter() - t0:5.1f} s]"
             )
         dof_vs_mitsuba(tmp)
+        gi_vs_mitsuba(tmp)
 
 
 if __name__ == "__main__":
