@@ -155,6 +155,94 @@ def preview(
         typer.echo(str(p))
 
 
+@app.command("augment")
+def augment_cmd(
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    out: Annotated[Path | None, _opt("Write here instead of adding -aug shards in place.")] = None,
+    all8: Annotated[
+        bool, typer.Option("--all8", help="The whole dihedral group (8), not the paper's 6.")
+    ] = False,
+    allow_env_flips: Annotated[
+        bool, _opt("Flip ibl/do data although the map is not mirrored.")
+    ] = False,
+):
+    """Rotate (90 degree steps) and flip every base sample, vectors transformed with the image."""
+    from dsgen import augment
+    from dsgen.datasets import augment_dataset
+
+    transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
+    try:
+        meta = augment_dataset(dataset, out, transforms, allow_env_flips)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
+    typer.echo(f"augmented {out or dataset}: {counts} samples ({', '.join(transforms)})")
+
+
+@app.command("verify")
+def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.")]):
+    """Check checksums, channels, NaN/Inf, depths, normals, reference ranges and splits."""
+    from dsgen.datasets import verify
+
+    try:
+        problems = verify(dataset)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    for p in problems:
+        typer.echo(p)
+    if problems:
+        typer.echo(f"dsgen: {len(problems)} problems in {dataset}", err=True)
+        raise typer.Exit(1)
+    typer.echo(f"{dataset}: ok")
+
+
+@app.command("stats")
+def stats_cmd(
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Also write the table as JSON here.")
+    ] = None,
+):
+    """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels)."""
+    import json
+
+    from dsgen.datasets import stats
+
+    try:
+        table = stats(dataset)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    for split, channels in table.items():
+        typer.echo(f"{split}")
+        typer.echo(
+            f"  {'channel':<10} {'min':>10} {'p1':>10} {'p50':>10} {'mean':>10} "
+            f"{'p99':>10} {'max':>10}"
+        )
+        for channel, v in channels.items():
+            typer.echo(
+                f"  {channel:<10} "
+                + " ".join(f"{v[k]:>10.4g}" for k in ("min", "p1", "p50", "mean", "p99", "max"))
+            )
+    if json_out:
+        json_out.write_text(json.dumps(table, indent=2))
+
+
+@app.command("merge")
+def merge_cmd(
+    datasets: Annotated[list[Path], typer.Argument(help="Data set folders of one effect.")],
+    out: Annotated[Path, _opt("The merged data set folder (new or empty).")],
+):
+    """Merge data sets of the same effect and channel layout into one."""
+    from dsgen.datasets import merge
+
+    try:
+        meta = merge(datasets, out)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
+    typer.echo(f"merged {len(datasets)} data sets into {out}: {counts} samples")
+
+
 @app.command()
 def effects():
     """The effects: inputs, reference, network shape (paper Table 1) and parameters."""

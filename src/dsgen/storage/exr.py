@@ -43,3 +43,9 @@ def decode(buffers: list[Buffer], data: bytes) -> dict[str, np.ndarray]:
             [channels[c].pixels.astype(np.float32) for c in b.exr_channels], axis=-1
         )
     return out
+
+
+def channel_list(data: bytes) -> list[str]:
+    """The channel names stored in EXR bytes (header only)."""
+    header = OpenEXR.File(io.BytesIO(data), separate_channels=True, header_only=True).header()
+    return [c.name for c in header["channels"]]

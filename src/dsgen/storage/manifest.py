@@ -69,3 +69,24 @@ def read(out: Path) -> dict:
     if not path.is_file():
         raise ValueError(f"'{out}' is not a dsgen data set (no {MANIFEST})")
     return json.loads(path.read_text())
+
+
+def refresh(out: Path, meta: dict) -> dict:
+    """Rewrite `meta` for folder `out`: shards as found on disk, with counts and checksums."""
+    entries = []
+    for split in ("train", "val", "test"):
+        for path in sorted((out / split).glob("*.tar")):
+            rel = f"{split}/{path.name}"
+            entries.append({"path": rel, "samples": shard_count(path), "sha256": sha256(path)})
+    meta = dict(meta)
+    meta["shards"] = entries
+    meta["missing_shards"] = []
+    meta["complete"] = True
+    meta["samples"] = {
+        split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
+        for split in ("train", "val", "test")
+    }
+    tmp = out / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2))
+    tmp.replace(out / MANIFEST)
+    return meta
