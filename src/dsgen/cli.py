@@ -243,6 +243,106 @@ def merge_cmd(
     typer.echo(f"merged {len(datasets)} data sets into {out}: {counts} samples")
 
 
+@app.command("train")
+def train_cmd(
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    out: Annotated[Path, _opt("The run folder (config, checkpoint, logs).")],
+    steps: Annotated[int, _opt("Optimiser steps.")] = 1000,
+    batch_size: Annotated[int, _opt("Examples per step.")] = 8,
+    loss: Annotated[str, _opt("dssim (paper), l1, l2, dssim+l1, dssim+l2.")] = "dssim",
+    u0: Annotated[int | None, _opt("Kernels on level 0 (default: Table 1).")] = None,
+    levels: Annotated[int | None, _opt("Levels (default: Table 1).")] = None,
+    kernel: Annotated[int | None, _opt("Kernel size (default: Table 1).")] = None,
+    optimiser: Annotated[str, _opt("adadelta (paper, decay 0.9), adam or sgd.")] = "adadelta",
+    lr: Annotated[float, _opt("Learning rate (ADADELTA needs none: 1.0).")] = 1.0,
+    seed: Annotated[int, _opt("Seed of weights and sample order.")] = 0,
+    checkpoint_every: Annotated[int, _opt("Steps between checkpoints.")] = 200,
+    val_every: Annotated[int, _opt("Steps between validation losses.")] = 200,
+    workers: Annotated[int, _opt("Data-loader worker processes.")] = 0,
+    augment: Annotated[str, _opt("none, or online: random rotation/flip per sample.")] = "none",
+    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "auto",
+    resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
+):
+    """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
+    from dsgen.train import TrainConfig, train
+
+    cfg = TrainConfig(
+        data=str(dataset),
+        out=str(out),
+        steps=steps,
+        batch_size=batch_size,
+        loss=loss,
+        u0=u0,
+        levels=levels,
+        kernel=kernel,
+        optimiser=optimiser,
+        lr=lr,
+        seed=seed,
+        checkpoint_every=checkpoint_every,
+        val_every=val_every,
+        workers=workers,
+        augment=augment,
+        device=device,
+    )
+    try:
+        last = train(cfg, resume)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    typer.echo(f"trained {out}: step {last['step']}, loss {last.get('loss', float('nan')):.4f}")
+
+
+@app.command("evaluate")
+def evaluate_cmd(
+    run: Annotated[Path, typer.Argument(help="A training run folder.")],
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    split: Annotated[str, _opt("train, val or test.")] = "test",
+    baseline: Annotated[bool, _opt("Also score the input's own shading (or a constant).")] = False,
+):
+    """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall."""
+    from dsgen.evaluate import evaluate
+
+    try:
+        table = evaluate(run, dataset, split, baseline)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    keys = [k for k in table["overall"] if k != "samples"]
+    typer.echo(f"{'scene':<14} {'samples':>7} " + " ".join(f"{k:>14}" for k in keys))
+    for name, row in [*table["scenes"].items(), ("overall", table["overall"])]:
+        typer.echo(f"{name:<14} {row['samples']:>7} " + " ".join(f"{row[k]:>14.4f}" for k in keys))
+    typer.echo(f"wrote {run}/eval-{split}.json and {run}/eval-{split}.png")
+
+
+@app.command("shade")
+def shade_cmd(
+    run: Annotated[Path, typer.Argument(help="A training run folder.")],
+    attrs: Annotated[Path, typer.Argument(help="A sample's <key>.attrs.exr.")],
+    out: Annotated[Path, typer.Argument(help="The output EXR.")],
+):
+    """Run a trained Deep Shader on one sample's attribute buffers."""
+    from dsgen.evaluate import shade
+
+    try:
+        shade(run, attrs, out)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    typer.echo(str(out))
+
+
+@app.command("export")
+def export_cmd(
+    run: Annotated[Path, typer.Argument(help="A training run folder.")],
+    onnx: Annotated[Path, _opt("The ONNX file to write.")],
+):
+    """Export a trained Deep Shader as ONNX (dynamic batch and image size)."""
+    from dsgen.evaluate import export_onnx
+
+    try:
+        export_onnx(run, onnx)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    typer.echo(str(onnx))
+
+
 @app.command()
 def effects():
     """The effects: inputs, reference, network shape (paper Table 1) and parameters."""
@@ -250,9 +350,15 @@ def effects():
 
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import params_to_json
+    from dsgen.loader import Layout
+    from dsgen.model import DeepShader, parameter_count
 
     for spec in EFFECTS.values():
-        typer.echo(f"{spec.name:<6} {spec.description}")
+        io = Layout.of(spec)
+        net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
+        typer.echo(
+            f"{spec.name:<6} {spec.description}; network {parameter_count(net):,} parameters"
+        )
         typer.echo(
             f"       inputs {', '.join(spec.inputs)} -> {spec.reference}; "
             f"{'mono' if spec.mono else 'rgb'}, u0 {spec.u0}, {spec.levels} levels, "

@@ -45,7 +45,7 @@ DISPLAY = {
     "Rscatt": _log_range(1e-3, 0.3),
     "L": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
     "Ldiff": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
-    "RGB": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
+    "RGB": lambda a, m: (np.maximum(a, 0) / (1 + np.maximum(a, 0))) ** (1 / 2.2),
 }
 
 
@@ -69,7 +69,8 @@ def _tile(img: np.ndarray, label: str) -> Image.Image:
 
 
 def contact_sheet(rows: list[tuple[str, dict[str, np.ndarray]]]) -> Image.Image:
-    """One row per (title, {buffer name: (H, W, C) array}), reference last, mask needed."""
+    """One row per (title, {buffer name: (H, W, C) array}), mask needed. A name 'label:buffer'
+    shows the array under `label` as `buffer` is shown (a network output as its reference)."""
     cols = max(len(b) for _, b in rows)
     sheet = Image.new("RGB", (cols * TILE, len(rows) * (TILE + LABEL + LABEL)), (20, 20, 20))
     draw = ImageDraw.Draw(sheet)
@@ -77,7 +78,9 @@ def contact_sheet(rows: list[tuple[str, dict[str, np.ndarray]]]) -> Image.Image:
         y = r * (TILE + 2 * LABEL)
         draw.text((3, y + 1), title, fill=(255, 220, 120))
         for c, (name, a) in enumerate(buffers.items()):
-            sheet.paste(_tile(to_display(name, a, buffers["mask"]), name), (c * TILE, y + LABEL))
+            label, _, kind = name.partition(":")
+            picture = to_display(kind or label, a, buffers["mask"])
+            sheet.paste(_tile(picture, label), (c * TILE, y + LABEL))
     return sheet
 
 

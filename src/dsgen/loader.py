@@ -1,0 +1,138 @@
+"""Training examples straight from the shards: a torch IterableDataset (no renderer imports).
+
+Shards are split across data-loader workers and distributed ranks; EXRs are decoded in the
+workers; samples pass a small shuffle buffer; online augmentation applies `augment.transform`,
+which gives exactly the arrays a baked augmented shard holds. Mono effects (Table 1) yield each
+colour channel as its own example: the colour inputs' matching channel with the non-colour ones.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import IterableDataset, get_worker_info
+
+from dsgen import augment
+from dsgen.effects import EffectSpec, get_effect
+from dsgen.sample import decode
+from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.storage import manifest
+from dsgen.storage.shards import read_samples
+
+
+def is_colour(name: str) -> bool:
+    """Colour buffers: a mono network sees one of their channels at a time."""
+    b = ATTRIBUTES[name]
+    return b.channels == 3 and b.frame in ("radiance", "material")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How a sample becomes network input and target."""
+
+    inputs: tuple[str, ...]
+    reference: str
+    mono: bool
+
+    @property
+    def in_channels(self) -> int:
+        return sum(1 if self.mono and is_colour(n) else ATTRIBUTES[n].channels for n in self.inputs)
+
+    @property
+    def out_channels(self) -> int:
+        return 1 if self.mono else REFERENCES[self.reference].channels
+
+    @staticmethod
+    def of(spec: EffectSpec) -> Layout:
+        return Layout(spec.inputs, spec.reference, spec.mono)
+
+    def examples(self, arrays: dict[str, np.ndarray], ref: np.ndarray):
+        """[(x (C_in, H, W), y (C_out, H, W))] float32 tensors of one sample."""
+        channels = range(ref.shape[-1]) if self.mono else [None]
+        out = []
+        for c in channels:
+            parts = [
+                arrays[n][..., c : c + 1] if c is not None and is_colour(n) else arrays[n]
+                for n in self.inputs
+            ]
+            y = ref[..., c : c + 1] if c is not None else ref
+            x = np.concatenate(parts, -1)
+            out.append(
+                (
+                    torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1))),
+                    torch.from_numpy(np.ascontiguousarray(y.transpose(2, 0, 1))),
+                )
+            )
+        return out
+
+
+def online_transforms(spec: EffectSpec) -> tuple[str, ...]:
+    """Transforms drawn on the fly: the paper's six, rotations only for baked environments."""
+    return augment.PAPER_SIX[:4] if spec.bakes_environment else augment.PAPER_SIX
+
+
+def _rank() -> tuple[int, int]:
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        return torch.distributed.get_rank(), torch.distributed.get_world_size()
+    return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
+
+
+class ShardDataset(IterableDataset):
+    """Examples of one split of a data set, forever (`loop`) or once, shuffled by `seed`."""
+
+    def __init__(
+        self,
+        ds: Path,
+        split: str,
+        online_augment: bool = False,
+        seed: int = 0,
+        loop: bool = True,
+        shuffle: int = 32,
+    ):
+        self.ds = Path(ds)
+        meta = manifest.read(self.ds)
+        self.spec = get_effect(meta["effect"])
+        self.layout = Layout.of(self.spec)
+        self.shards = [s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")]
+        if not self.shards:
+            raise ValueError(f"'{ds}' has no {split} samples")
+        self.transforms = online_transforms(self.spec) if online_augment else ("id",)
+        self.seed, self.loop, self.shuffle = seed, loop, shuffle
+
+    def samples(self, rng: np.random.Generator):
+        """Decoded (key, arrays, reference, meta) of this worker's share, one pass."""
+        info = get_worker_info()
+        worker, workers = (info.id, info.num_workers) if info else (0, 1)
+        rank, world = _rank()
+        part, parts = rank * workers + worker, world * workers
+        order = rng.permutation(len(self.shards)) if self.shuffle else range(len(self.shards))
+        index = 0
+        for i in order:
+            for key, members in read_samples(self.ds / self.shards[i]):
+                if index % parts == part:
+                    yield (key, *decode(members))
+                index += 1
+
+    def __iter__(self):
+        info = get_worker_info()
+        rng = np.random.default_rng([self.seed, info.id if info else 0, _rank()[0]])
+        buffer = []
+        while True:
+            for _, arrays, ref, meta in self.samples(rng):
+                name = self.transforms[rng.integers(len(self.transforms))]
+                if name != "id":
+                    both, _ = augment.transform({**arrays, self.layout.reference: ref}, meta, name)
+                    ref = both.pop(self.layout.reference)
+                    arrays = both
+                for example in self.layout.examples(arrays, ref):
+                    buffer.append(example)
+                    if len(buffer) >= max(1, self.shuffle):
+                        yield buffer.pop(rng.integers(len(buffer)))
+            if not self.loop:
+                break
+        while buffer:
+            yield buffer.pop(rng.integers(len(buffer)))

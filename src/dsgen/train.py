@@ -1,0 +1,252 @@
+"""Training a Deep Shader on dsgen shards (paper Sec. 4.2): DSSIM loss, ADADELTA, no renderer.
+
+Steps: (1) resolve the config and save it in the run folder, (2) build the network from the
+effect's Table 1 row, (3) stream examples from the shards, (4) train with checkpoints, validation
+and logs, resuming from the last checkpoint when asked.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader
+
+from dsgen.effects import get_effect
+from dsgen.loader import Layout, ShardDataset
+from dsgen.losses import dssim, get_loss
+from dsgen.model import DeepShader, parameter_count
+from dsgen.storage import manifest
+
+OPTIMISERS = ("adadelta", "adam", "sgd")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines a training run; saved as `config.json` in the run folder."""
+
+    data: str
+    """The data set folder."""
+    out: str
+    """The run folder: config, checkpoints, logs."""
+    steps: int = 1000
+    batch_size: int = 8
+    loss: str = "dssim"
+    """dssim (paper), l1, l2, dssim+l1 or dssim+l2 (Sec. 6.3)."""
+    u0: int | None = None
+    """Kernels on level 0; None: the effect's Table 1 value."""
+    levels: int | None = None
+    kernel: int | None = None
+    optimiser: str = "adadelta"
+    """adadelta (paper: decay 0.9, no learning rate to tune), adam or sgd."""
+    lr: float = 1.0
+    seed: int = 0
+    checkpoint_every: int = 200
+    val_every: int = 200
+    val_batches: int = 4
+    workers: int = 0
+    """Data-loader worker processes (0: decode in the training process)."""
+    augment: str = "none"
+    """'none' or 'online' (random dihedral transform per sample, as `dsgen augment` bakes)."""
+    device: str = "auto"
+    """'auto' (cuda if available, else cpu), 'cpu' or 'cuda'."""
+
+    def resolved(self) -> TrainConfig:
+        meta = manifest.read(Path(self.data))
+        spec = get_effect(meta["effect"])
+        if self.steps < 1 or self.batch_size < 1:
+            raise ValueError(
+                f"--steps and --batch-size must be >= 1, got {self.steps}, {self.batch_size}"
+            )
+        get_loss(self.loss)
+        if self.optimiser not in OPTIMISERS:
+            raise ValueError(
+                f"unknown optimiser {self.optimiser!r}; known: {', '.join(OPTIMISERS)}"
+            )
+        if self.augment not in ("none", "online"):
+            raise ValueError(f"--augment must be none or online, got {self.augment!r}")
+        return dataclasses.replace(
+            self,
+            data=str(Path(self.data).resolve()),
+            u0=self.u0 or spec.u0,
+            levels=self.levels or spec.levels,
+            kernel=self.kernel or spec.kernel,
+        )
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def build(cfg: TrainConfig) -> tuple[DeepShader, Layout]:
+    """The network for a resolved config and the data set's effect."""
+    spec = get_effect(manifest.read(Path(cfg.data))["effect"])
+    layout = Layout.of(spec)
+    model = DeepShader(layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel)
+    return model, layout
+
+
+def _optimiser(cfg: TrainConfig, params):
+    if cfg.optimiser == "adadelta":
+        return torch.optim.Adadelta(params, lr=cfg.lr, rho=0.9)
+    if cfg.optimiser == "adam":
+        return torch.optim.Adam(params, lr=cfg.lr)
+    return torch.optim.SGD(params, lr=cfg.lr, momentum=0.9)
+
+
+def _batches(ds: ShardDataset, cfg: TrainConfig):
+    loader = DataLoader(
+        ds, batch_size=cfg.batch_size, num_workers=cfg.workers, persistent_workers=cfg.workers > 0
+    )
+    return iter(loader)
+
+
+class Log:
+    """Metrics as JSON lines and CSV, and TensorBoard scalars when tensorboard is installed."""
+
+    def __init__(self, run: Path):
+        self.jsonl = open(run / "metrics.jsonl", "a")
+        self.csv_path = run / "metrics.csv"
+        self.tb = None
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(run / "tensorboard"))
+        except ImportError:
+            pass
+
+    def write(self, row: dict) -> None:
+        self.jsonl.write(json.dumps(row) + "\n")
+        self.jsonl.flush()
+        new = not self.csv_path.exists()
+        with open(self.csv_path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["step", "split", "loss", "dssim", "samples_per_s"])
+            if new:
+                w.writeheader()
+            w.writerow({k: row.get(k, "") for k in w.fieldnames})
+        if self.tb:
+            self.tb.add_scalar(f"{row['split']}/loss", row["loss"], row["step"])
+
+    def close(self) -> None:
+        self.jsonl.close()
+        if self.tb:
+            self.tb.close()
+
+
+def save_checkpoint(run: Path, model, optimiser, step: int, cfg: TrainConfig) -> None:
+    tmp = run / "checkpoint.pt.tmp"
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "optimiser": optimiser.state_dict(),
+            "step": step,
+            "config": dataclasses.asdict(cfg),
+        },
+        tmp,
+    )
+    tmp.replace(run / "checkpoint.pt")
+
+
+def load_model(run: Path, device: str = "cpu") -> tuple[DeepShader, Layout, TrainConfig]:
+    """A trained network, its layout and config from a run folder."""
+    run = Path(run)
+    if not (run / "checkpoint.pt").is_file():
+        raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
+    state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
+    cfg = TrainConfig(**state["config"])
+    model, layout = build(cfg)
+    model.load_state_dict(state["model"])
+    return model.eval(), layout, cfg
+
+
+def validate(model, ds: ShardDataset, cfg: TrainConfig, loss_fn, device) -> dict:
+    """Mean loss and DSSIM over `val_batches` batches of a fixed validation stream."""
+    model.eval()
+    total, d, n = 0.0, 0.0, 0
+    with torch.no_grad():
+        for i, (x, y) in enumerate(DataLoader(ds, batch_size=cfg.batch_size)):
+            if i >= cfg.val_batches:
+                break
+            pred = model(x.to(device))
+            total += loss_fn(pred, y.to(device)).item() * len(x)
+            d += float(dssim(pred, y.to(device)).sum())
+            n += len(x)
+    model.train()
+    return {"loss": total / max(n, 1), "dssim": d / max(n, 1)}
+
+
+def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) -> dict:
+    """Run (or continue) training; the last metrics."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    cfg = cfg.resolved()
+    run = Path(cfg.out)
+    if run.exists() and not run.is_dir():
+        raise ValueError(f"--out '{run}' is a file; expected a folder")
+    saved = run / "config.json"
+    if saved.exists() and not resume:
+        raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
+    run.mkdir(parents=True, exist_ok=True)
+    saved.write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+
+    # ---------------- network, optimiser, data ----------------
+    torch.manual_seed(cfg.seed)
+    device = pick_device(cfg.device)
+    model, layout = build(cfg)
+    model.to(device)
+    optimiser = _optimiser(cfg, model.parameters())
+    step = 0
+    if resume and (run / "checkpoint.pt").exists():
+        state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimiser"])
+        step = state["step"]
+    loss_fn = get_loss(cfg.loss)
+    train_ds = ShardDataset(Path(cfg.data), "train", cfg.augment == "online", cfg.seed + step)
+    has_val = any(s["path"].startswith("val/") for s in manifest.read(Path(cfg.data))["shards"])
+    val_ds = ShardDataset(Path(cfg.data), "val", seed=1234, loop=False) if has_val else None
+    batches = _batches(train_ds, cfg)
+    scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
+    log = Log(run)
+    last = {"step": step, "params": parameter_count(model)}
+
+    # ---------------- the loop ----------------
+    columns = (
+        TextColumn("[bold]train"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("loss {task.fields[loss]}  {task.fields[rate]} samples/s"),
+    )
+    with Progress(*columns, disable=not show_progress) as progress:
+        bar = progress.add_task("train", total=cfg.steps, completed=step, loss="-", rate="-")
+        t0, seen = time.perf_counter(), 0
+        while step < cfg.steps:
+            x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
+            x, y = x.to(device), y.to(device)
+            with torch.autocast(device.type, enabled=device.type == "cuda"):
+                loss = loss_fn(model(x), y)
+            optimiser.zero_grad(set_to_none=True)
+            scaler.scale(loss).backward()
+            scaler.step(optimiser)
+            scaler.update()
+            step, seen = step + 1, seen + len(x)
+            rate = seen / (time.perf_counter() - t0)
+            progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
+            last = {"step": step, "split": "train", "loss": loss.item(), "samples_per_s": rate}
+            if step % 10 == 0 or step == cfg.steps:
+                log.write(last)
+            if val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
+                log.write(
+                    {"step": step, "split": "val", **validate(model, val_ds, cfg, loss_fn, device)}
+                )
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                save_checkpoint(run, model, optimiser, step, cfg)
+    log.close()
+    return last
