@@ -3,6 +3,7 @@ PY      := .venv/bin/python
 PIP     := .venv/bin/pip
 STAMP   := .venv/.installed
 DEMO    := data/demo-ao
+RUN     := data/runs/demo-ao
 
 .PHONY: setup demo test bench lint clean llvm
 
@@ -20,12 +21,16 @@ $(STAMP): pyproject.toml
 llvm:
 	@bash scripts/ensure-llvm.sh
 
-# Render a small AO data set from the built-in scenes and write its preview.
+# The whole main job, small: render AO from the built-in scenes, augment, train a Deep Shader,
+# evaluate it on the test scenes, write the preview and evaluation sheets.
 demo: setup
-	.venv/bin/dsgen render --effect ao --views 6 --test-views 4 --res 128 --spp 32 --test-spp 128 \
-		--shard-size 3 --attributes all --out $(DEMO)
+	.venv/bin/dsgen render --effect ao --views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 \
+		--shard-size 4 --attributes all --out $(DEMO)
+	.venv/bin/dsgen augment $(DEMO)
 	.venv/bin/dsgen preview $(DEMO) --n 6
-	@echo "data set: $(DEMO)   manifest: $(DEMO)/dataset.json   previews: $(DEMO)/preview/*.png"
+	.venv/bin/dsgen train $(DEMO) --out $(RUN) --steps 300 --batch-size 8 --val-every 100 --resume
+	.venv/bin/dsgen evaluate $(RUN) $(DEMO) --split test --baseline
+	@echo "data set: $(DEMO)  previews: $(DEMO)/preview/*.png  run: $(RUN)  evaluation: $(RUN)/eval-test.png"
 
 # Run the test suite (tiny renders; `-m slow` for the longer ones).
 test: setup
@@ -33,7 +38,7 @@ test: setup
 
 # Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
 bench: setup
-	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py
+	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py && ../$(PY) bench_train.py
 
 # ruff check and format check.
 lint: setup

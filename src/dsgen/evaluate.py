@@ -61,8 +61,8 @@ def evaluate(
                     {
                         shown: arrays[shown],
                         "mask": arrays["mask"],
-                        "network": pred,
-                        "reference": ref,
+                        f"network:{layout.reference}": pred,
+                        layout.reference: ref,
                     },
                 )
             )
@@ -102,7 +102,8 @@ def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
 
 
 def export_onnx(run: Path, path: Path, height: int = 256, width: int = 256) -> Path:
-    """The network as ONNX (dynamic batch and size), for real-time renderers."""
+    """The network as ONNX for real-time renderers: dynamic batch and size, where height and
+    width must be multiples of 2^(levels - 1) (the padding for other sizes is not exported)."""
     model, layout, _ = load_model(run)
     x = torch.zeros(1, layout.in_channels, height, width)
     torch.onnx.export(

@@ -1,0 +1,185 @@
+"""The training loop on real shards: every effect trains two steps, resumes, overfits a handful
+of samples, evaluates, shades one sample and exports to ONNX."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from dsgen import augment
+from dsgen.effects import EFFECTS
+from dsgen.loader import Layout, ShardDataset
+from dsgen.plan import RenderConfig
+from dsgen.sample import decode
+from dsgen.storage.shards import read_samples
+from dsgen.train import TrainConfig, load_model, train
+
+
+@pytest.fixture(scope="module")
+def recipe(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tr")
+    floor = trimesh.creation.box((6, 0.2, 6))
+    floor.apply_translation([0, -0.1, 0])
+    floor.export(d / "floor.obj")
+    for i, (x, z) in enumerate(((-0.8, 0.0), (0.7, -0.5), (0.2, 0.9))):
+        ball = trimesh.creation.icosphere(2, 0.45)
+        ball.apply_translation([x, 0.45, z])
+        ball.export(d / f"ball{i}.ply")
+    (d / "tr.toml").write_text(
+        'name = "tr"\nsplit = "train"\n'
+        + "".join(
+            f'[[mesh]]\npath = "{m}"\n'
+            for m in ("floor.obj", "ball0.ply", "ball1.ply", "ball2.ply")
+        )
+    )
+    test = d / "tt.toml"
+    test.write_text((d / "tr.toml").read_text().replace('"tr"', '"tt"').replace("train", "test"))
+    return d / "tr.toml", test
+
+
+@pytest.fixture(scope="module")
+def datasets(recipe, tmp_path_factory, mi):
+    from dsgen.render.run import render_dataset
+
+    root = tmp_path_factory.mktemp("trds")
+    out = {}
+    for name in EFFECTS:
+        cfg = RenderConfig(
+            effect=name,
+            scenes=tuple(map(str, recipe)),
+            views=4,
+            test_views=2,
+            val_fraction=0.25,
+            res=16,
+            spp=2,
+            shard_size=2,
+        )
+        render_dataset(cfg, root / name, show_progress=False)
+        out[name] = root / name
+    return out
+
+
+@pytest.mark.parametrize("name", list(EFFECTS))
+def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
+    cfg = TrainConfig(
+        data=str(datasets[name]),
+        out=str(tmp_path / "run"),
+        steps=2,
+        batch_size=2,
+        checkpoint_every=1,
+        val_every=1,
+        val_batches=1,
+    )
+    last = train(cfg, show_progress=False)
+    assert last["step"] == 2 and np.isfinite(last["loss"])
+    state = torch.load(tmp_path / "run/checkpoint.pt", weights_only=True)
+    assert state["step"] == 2
+    saved = json.loads((tmp_path / "run/config.json").read_text())
+    spec = EFFECTS[name]
+    assert (saved["u0"], saved["levels"], saved["kernel"]) == (spec.u0, spec.levels, spec.kernel)
+    with pytest.raises(ValueError, match="holds a run already; pass --resume"):
+        train(cfg, show_progress=False)
+    more = TrainConfig(**{**cfg.__dict__, "steps": 4})
+    assert train(more, resume=True, show_progress=False)["step"] == 4
+    rows = [json.loads(line) for line in (tmp_path / "run/metrics.jsonl").read_text().splitlines()]
+    assert {r["split"] for r in rows} == {"train", "val"} and rows[-1]["step"] == 4
+
+
+def test_a_handful_of_samples_is_learned(datasets, tmp_path):
+    """200 steps on the AO train split (a few 16x16 views) cut the training DSSIM far down."""
+    from dsgen.losses import dssim
+
+    cfg = TrainConfig(
+        data=str(datasets["ao"]),
+        out=str(tmp_path / "fit"),
+        steps=200,
+        batch_size=3,
+        checkpoint_every=200,
+        val_every=1000,
+        seed=1,
+    )
+    ds = ShardDataset(datasets["ao"], "train", loop=False, shuffle=0)
+    batch = list(ds)
+    x = torch.stack([b[0] for b in batch])
+    y = torch.stack([b[1] for b in batch])
+    torch.manual_seed(1)
+    from dsgen.train import build
+
+    untrained, _ = build(cfg.resolved())
+    with torch.no_grad():
+        before = float(dssim(untrained(x), y).mean())
+    train(cfg, show_progress=False)
+    model, _, _ = load_model(tmp_path / "fit")
+    with torch.no_grad():
+        after = float(dssim(model(x), y).mean())
+    assert after < 0.5 * before, (before, after)
+
+
+def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path):
+    from dsgen.datasets import augment_dataset
+
+    augment_dataset(datasets["dof"], tmp_path / "dof6", show_progress=False)
+    layout = Layout.of(EFFECTS["dof"])
+    base = {k: decode(m) for k, m in read_samples(datasets["dof"] / "train/tr-000000.tar")}
+    baked = {k: decode(m) for k, m in read_samples(tmp_path / "dof6/train/tr-000000.tar")}
+    for key, (arrays, ref, meta) in base.items():
+        for name in augment.PAPER_SIX:
+            both, _ = augment.transform({**arrays, "RGB": ref}, meta, name)
+            ref_t = both.pop("RGB")
+            b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
+            for (x1, y1), (x2, y2) in zip(
+                layout.examples(both, ref_t), layout.examples(b_arrays, b_ref), strict=True
+            ):
+                assert torch.equal(x1, x2) and torch.equal(y1, y2)
+
+
+def test_loader_splits_shards_across_ranks(datasets, monkeypatch):
+    keys = {}
+    for rank in (0, 1):
+        monkeypatch.setenv("RANK", str(rank))
+        monkeypatch.setenv("WORLD_SIZE", "2")
+        ds = ShardDataset(datasets["ao"], "train", loop=False, shuffle=0)
+        keys[rank] = [k for k, *_ in ds.samples(np.random.default_rng(0))]
+    assert keys[0] and keys[1] and not set(keys[0]) & set(keys[1])
+    assert len(keys[0]) + len(keys[1]) == 3  # 4 views, val fraction 0.25
+
+
+def test_evaluate_shade_and_export(datasets, tmp_path):
+    import onnxruntime
+
+    from dsgen.evaluate import evaluate, export_onnx, predict, shade
+    from dsgen.storage import exr
+
+    train(
+        TrainConfig(data=str(datasets["dof"]), out=str(tmp_path / "r"), steps=3, batch_size=2),
+        show_progress=False,
+    )
+    table = evaluate(tmp_path / "r", datasets["dof"], "test", with_baseline=True)
+    assert table["overall"]["samples"] == 2 and set(table["scenes"]) == {"tt"}
+    o = table["overall"]
+    assert -1 <= o["ssim"] <= 1 and o["dssim"] == pytest.approx((1 - o["ssim"]) / 2)
+    assert 0.5 < o["baseline_ssim"] <= 1  # L is the sharp version of the blurred reference
+    assert (tmp_path / "r/eval-test.png").exists() and (tmp_path / "r/eval-test.json").exists()
+
+    (key, members), *_ = list(read_samples(datasets["dof"] / "test/tt-000000.tar"))
+    (tmp_path / "a.exr").write_bytes(members["attrs.exr"])
+    shade(tmp_path / "r", tmp_path / "a.exr", tmp_path / "out.exr")
+    model, layout, _ = load_model(tmp_path / "r")
+    arrays, ref, _ = decode(members)
+    from dsgen.schema import REFERENCES
+
+    got = exr.decode([REFERENCES["RGB"]], (tmp_path / "out.exr").read_bytes())["RGB"]
+    want = predict(model, layout, arrays, ref).astype(np.float16).astype(np.float32)
+    np.testing.assert_array_equal(got, want)
+
+    path = export_onnx(tmp_path / "r", tmp_path / "dof.onnx")
+    # The exported graph keeps no padding logic: sizes are multiples of 2^(levels - 1).
+    x = torch.randn(2, layout.in_channels, 32, 48)
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (onnx_out,) = session.run(None, {"attributes": x.numpy()})
+    with torch.no_grad():
+        np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-4, atol=1e-5)
