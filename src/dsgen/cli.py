@@ -79,7 +79,13 @@ def render(
     variant: Annotated[
         str | None, _opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
     ] = None,
-    threads: Annotated[int, _opt("Renderer threads (0: all cores).")] = 0,
+    threads: Annotated[int, _opt("Renderer threads (0: all cores, shared by the workers).")] = 0,
+    workers: Annotated[int | None, _opt("Local worker processes (default 1).")] = None,
+    executor: Annotated[str, _opt("local, or ray (pip install 'dsgen[ray]').")] = "local",
+    address: Annotated[str | None, _opt("Ray cluster address (e.g. auto).")] = None,
+    task_index: Annotated[int | None, _opt("Render only slice TASK_INDEX of --num-tasks.")] = None,
+    num_tasks: Annotated[int | None, _opt("Number of slices (a Slurm array's size).")] = None,
+    finalize: Annotated[bool, _opt("Only write dataset.json from the shards present.")] = False,
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
@@ -119,13 +125,37 @@ def render(
     try:
         cfg.resolved()
         from dsgen.render.run import check_out, render_dataset
+        from dsgen.render.run import finalize as finalize_dataset
 
         check_out(out)
+        if finalize:
+            meta = finalize_dataset(cfg, out)
+            missing = meta["missing_shards"]
+            typer.echo(
+                f"wrote {out}/dataset.json: {meta['samples']}; "
+                f"{len(missing)} tasks missing{': ' + ', '.join(missing) if missing else ''}"
+            )
+            return
         backend.variant(variant)
         backend.set_threads(threads)
-        report = render_dataset(cfg, out, variant)
+        report = render_dataset(
+            cfg,
+            out,
+            variant,
+            workers=workers,
+            executor=executor,
+            address=address,
+            task_index=task_index,
+            num_tasks=num_tasks,
+        )
     except (ValueError, RuntimeError) as e:
         _fail(e)
+    if task_index is not None:
+        typer.echo(
+            f"slice {task_index} of {num_tasks}: {report.views} views rendered into {out}; "
+            "run with --finalize once every slice is done"
+        )
+        return
     meta = report.manifest
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")

@@ -94,6 +94,8 @@ def augment_dataset(
                         sample = Sample(new_key, {b.name: a[b.name] for b in attrs}, a[ref.name], m)
                         writer.write(new_key, sample.members(attrs, ref))
                         progress.advance(bar)
+    for stale in out.glob("*/*.tmp"):  # left by an interrupted run; every shard is done now
+        stale.unlink()
     if not in_place:
         for name in ("render.json",):
             if (ds / name).exists():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,6 +75,12 @@ class RenderConfig:
             raise ValueError(f"--fov must be in (0, 180) degrees, got {self.fov}")
         if self.texture_prob is not None and not 0 <= self.texture_prob <= 1:
             raise ValueError(f"--texture-prob must be in [0, 1], got {self.texture_prob}")
+        from dsgen.sample import stored_attributes
+
+        stored_attributes(spec, self.attributes)
+        for d in self.texture_dirs:
+            if not Path(d).is_dir():
+                raise ValueError(f"--textures '{d}' is not a folder")
         params = params_to_json(make_params(spec, self.params))
         return dataclasses.replace(
             self,
@@ -174,6 +181,6 @@ def save_config(out: Path, cfg: RenderConfig) -> None:
             )
         return
     out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
+    tmp = path.with_name(f"render.json.{os.getpid()}.tmp")  # slices may start together
     tmp.write_text(json.dumps(cfg.to_json(), indent=2))
     tmp.replace(path)

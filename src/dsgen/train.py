@@ -182,23 +182,40 @@ def validate(model, ds: ShardDataset, cfg: TrainConfig, loss_fn, device) -> dict
     return {"loss": total / max(n, 1), "dssim": d / max(n, 1)}
 
 
+def distributed(device: torch.device) -> tuple[int, int]:
+    """(rank, world size); under torchrun, joins the process group (gloo on CPU, nccl on GPU)."""
+    import os
+
+    world = int(os.environ.get("WORLD_SIZE", 1))
+    if world > 1 and not torch.distributed.is_initialized():
+        torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    return (torch.distributed.get_rank(), world) if world > 1 else (0, 1)
+
+
 def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) -> dict:
-    """Run (or continue) training; the last metrics."""
+    """Run (or continue) training; the last metrics. Under torchrun every rank trains on its
+    share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     cfg = cfg.resolved()
+    device = pick_device(cfg.device)
+    rank, world = distributed(device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", rank % torch.cuda.device_count())
     run = Path(cfg.out)
     if run.exists() and not run.is_dir():
         raise ValueError(f"--out '{run}' is a file; expected a folder")
     saved = run / "config.json"
     if saved.exists() and not resume:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
-    run.mkdir(parents=True, exist_ok=True)
-    saved.write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    if world > 1:
+        torch.distributed.barrier()  # every rank checked before rank 0 writes
+    if rank == 0:
+        run.mkdir(parents=True, exist_ok=True)
+        saved.write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
 
     # ---------------- network, optimiser, data ----------------
     torch.manual_seed(cfg.seed)
-    device = pick_device(cfg.device)
     model, layout = build(cfg)
     model.to(device)
     optimiser = _optimiser(cfg, model.parameters())
@@ -208,13 +225,18 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step = state["step"]
+    net = model
+    if world > 1:
+        net = torch.nn.parallel.DistributedDataParallel(model)
     loss_fn = get_loss(cfg.loss)
     train_ds = ShardDataset(Path(cfg.data), "train", cfg.augment == "online", cfg.seed + step)
     has_val = any(s["path"].startswith("val/") for s in manifest.read(Path(cfg.data))["shards"])
     val_ds = ShardDataset(Path(cfg.data), "val", seed=1234, loop=False) if has_val else None
+    if rank:
+        val_ds = None
     batches = _batches(train_ds, cfg)
     scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
-    log = Log(run)
+    log = Log(run) if rank == 0 else None
     last = {"step": step, "params": parameter_count(model)}
 
     # ---------------- the loop ----------------
@@ -224,14 +246,14 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         MofNCompleteColumn(),
         TextColumn("loss {task.fields[loss]}  {task.fields[rate]} samples/s"),
     )
-    with Progress(*columns, disable=not show_progress) as progress:
+    with Progress(*columns, disable=not show_progress or rank > 0) as progress:
         bar = progress.add_task("train", total=cfg.steps, completed=step, loss="-", rate="-")
         t0, seen = time.perf_counter(), 0
         while step < cfg.steps:
             x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
             x, y = x.to(device), y.to(device)
             with torch.autocast(device.type, enabled=device.type == "cuda"):
-                loss = loss_fn(model(x), y)
+                loss = loss_fn(net(x), y)
             optimiser.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
             scaler.step(optimiser)
@@ -240,6 +262,8 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             rate = seen / (time.perf_counter() - t0)
             progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
             last = {"step": step, "split": "train", "loss": loss.item(), "samples_per_s": rate}
+            if rank > 0:
+                continue
             if step % 10 == 0 or step == cfg.steps:
                 log.write(last)
             if val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
@@ -248,5 +272,8 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
                 )
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
                 save_checkpoint(run, model, optimiser, step, cfg)
-    log.close()
+    if log:
+        log.close()
+    if world > 1:
+        torch.distributed.barrier()
     return last

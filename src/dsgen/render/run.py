@@ -16,6 +16,7 @@ from rich.progress import (
 )
 
 from dsgen.plan import RenderConfig, Task, plan, resolve_scenes, save_config
+from dsgen.scene.recipe import load
 from dsgen.storage import manifest
 
 
@@ -28,7 +29,7 @@ class RenderReport:
     """Views rendered by this call (skipped shards not counted)."""
     wall_s: float
     mitsuba_s: float
-    """Seconds inside Mitsuba calls: probe rays, attribute pass, reference."""
+    """Seconds in the render-side calls (probe rays, attribute pass, reference), all workers."""
 
 
 def input_files(params: dict) -> dict[str, dict]:
@@ -51,30 +52,50 @@ def check_out(out: Path) -> None:
         )
 
 
+def select(tasks: list[Task], task_index: int | None, num_tasks: int | None) -> list[Task]:
+    """Slice `task_index` of `num_tasks` (every num_tasks-th task), or all tasks."""
+    if task_index is None and num_tasks is None:
+        return tasks
+    if task_index is None or num_tasks is None or not 0 <= task_index < num_tasks:
+        raise ValueError(
+            f"--task-index must be in [0, --num-tasks), got {task_index} of {num_tasks}"
+        )
+    return tasks[task_index::num_tasks]
+
+
 def render_dataset(
     cfg: RenderConfig,
     out: Path,
     variant: str | None = None,
     show_progress: bool = True,
     tasks: list[Task] | None = None,
+    workers: int | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    task_index: int | None = None,
+    num_tasks: int | None = None,
 ) -> RenderReport:
-    """Render every task (or `tasks`) of `cfg` into `out`, skipping complete shards."""
-    import mitsuba as mi
-
-    from dsgen import __version__
-    from dsgen.render.worker import Renderer
+    """Render the tasks of `cfg` (or a slice) into `out`, skipping complete shards; a full run
+    writes dataset.json, a slice leaves that to `finalize` once every slice is done."""
+    from dsgen.render import executors
 
     start = time.perf_counter()
     out = Path(out)
     check_out(out)
     cfg = cfg.resolved()
+    if executor not in executors.EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
+    workers = workers or executors.default_workers()
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     recipes = resolve_scenes(cfg.scenes)
+    for r in recipes:  # every scene loads (and so is checked) before anything is written
+        load(r)
     all_tasks = plan(cfg, recipes)
-    todo = [t for t in (tasks or all_tasks) if not (out / t.shard).exists()]
-    renderer = Renderer(cfg, variant)
-    renderer.load_scenes({t.scene for t in todo})
+    mine = select(tasks or all_tasks, task_index, num_tasks)
+    todo = [t for t in mine if not (out / t.shard).exists()]
     save_config(out, cfg)
-    total = sum(t.count for t in all_tasks)
+    total = sum(t.count for t in mine)
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -88,27 +109,54 @@ def render_dataset(
         bar = progress.add_task(f"{cfg.effect} -> {out}", total=total, rate="")
         progress.update(bar, completed=total - sum(t.count for t in todo))
 
-        def tick():
-            progress.advance(bar)
+        def tick(views: int) -> None:
+            progress.advance(bar, views)
             speed = progress.tasks[0].speed
             progress.update(bar, rate=f"{speed:.2f}/s" if speed else "")
 
-        for task in todo:
-            renderer.run_task(out, task, tick)
+        if executor == "ray":
+            seconds, variants = executors.on_ray(cfg, out, variant, todo, address, tick)
+        elif workers == 1:
+            threads = executors.threads_per_worker(1)
+            seconds, variants = executors.in_process(cfg, out, variant, todo, threads, tick)
+        else:
+            threads = executors.threads_per_worker(workers)
+            seconds, variants = executors.in_processes(
+                cfg, out, variant, todo, workers, threads, tick
+            )
+    sliced = task_index is not None
+    meta = {} if sliced else finalize(cfg, out, variants)
+    return RenderReport(meta, sum(t.count for t in todo), time.perf_counter() - start, seconds)
+
+
+def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> dict:
+    """Write dataset.json from the shards present (listing missing ones), drop stale temporary
+    shards. Run it when no render writes into `out` any more."""
+    from importlib.metadata import version
+
+    from dsgen import __version__, backend
+    from dsgen.effects import get_effect
+    from dsgen.sample import stored_attributes
+    from dsgen.schema import REFERENCES
+
+    out = Path(out)
+    cfg = cfg.resolved()
+    recipes = resolve_scenes(cfg.scenes)
+    for stale in out.glob("*/*.tmp"):
+        stale.unlink()
+    spec = get_effect(cfg.effect)
     splits = {}
     for r in recipes:
         for split in ("test",) if r.split == "test" else ("train", "val"):
             splits.setdefault(split, []).append(r.name)
-    meta = manifest.write(
+    variant = ", ".join(sorted(variants)) if variants else backend.variant()
+    return manifest.write(
         out,
         config=cfg.to_json(),
-        attributes=renderer.attrs,
-        reference=renderer.ref,
+        attributes=stored_attributes(spec, cfg.attributes),
+        reference=REFERENCES[spec.reference],
         scenes=splits,
-        shards=[t.shard for t in all_tasks],
-        versions={"dsgen": __version__, "mitsuba": mi.__version__, "variant": renderer.variant},
+        shards=[t.shard for t in plan(cfg, recipes)],
+        versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
         files=input_files(cfg.params),
-    )
-    return RenderReport(
-        meta, sum(t.count for t in todo), time.perf_counter() - start, renderer.render_seconds
     )

@@ -6,6 +6,7 @@ import hashlib
 import io
 import os
 import tarfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,14 +23,15 @@ def _member(name: str, data: bytes) -> tuple[tarfile.TarInfo, io.BytesIO]:
 
 
 class ShardWriter:
-    """Writes one shard to `<path>.tmp` and renames it to `path` only when closed cleanly.
+    """Writes one shard to `<path>.<unique>.tmp` and renames it to `path` when closed cleanly.
 
     An exception inside the `with` block removes the temporary file and leaves `path` untouched.
     """
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.tmp = self.path.with_name(self.path.name + TMP_SUFFIX)
+        # Unique per writer: a retried or duplicated task never writes into another's file.
+        self.tmp = self.path.with_name(f"{self.path.name}.{uuid.uuid4().hex[:12]}{TMP_SUFFIX}")
         self.count = 0
 
     def __enter__(self) -> ShardWriter:

@@ -1,0 +1,5 @@
+"""`python -m dsgen ...` (and `torchrun -m dsgen train ...`) runs the command line."""
+
+from dsgen.cli import main
+
+main()

@@ -1,0 +1,231 @@
+"""Scale-out: worker processes, Ray, slices and DDP give the bytes of one sequential run; kills
+of a worker or of the driver lose only the shards in flight."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import trimesh
+
+from dsgen.plan import RenderConfig
+
+VIEWS = 8
+
+
+@pytest.fixture(scope="module")
+def recipe(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scale")
+    floor = trimesh.creation.box((6, 0.2, 6))
+    floor.apply_translation([0, -0.1, 0])
+    floor.export(d / "floor.obj")
+    ball = trimesh.creation.icosphere(2, 0.6)
+    ball.apply_translation([0.3, 0.6, 0.1])
+    ball.export(d / "ball.ply")
+    path = d / "sc.toml"
+    path.write_text(
+        'name = "sc"\nsplit = "train"\n[[mesh]]\npath = "floor.obj"\n[[mesh]]\npath = "ball.ply"\n'
+    )
+    return path
+
+
+def args(recipe, out: Path, *extra: str, views: int = VIEWS, res: int = 24, spp: int = 8):
+    """The `dsgen render` command line of these tests."""
+    size = ["--views", str(views), "--test-views", "0", "--res", str(res), "--spp", str(spp)]
+    head = [sys.executable, "-m", "dsgen", "render", "--effect", "ao", "--scenes", str(recipe)]
+    return [*head, *size, "--shard-size", "1", "--out", str(out), *extra]
+
+
+SLOW = {"views": 16, "res": 64, "spp": 512}
+"""Views slow enough that a kill lands while tasks are in flight."""
+
+
+def shards(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*.tar"))}
+
+
+@pytest.fixture(scope="module")
+def sequential(recipe, tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "ds"
+    subprocess.run(args(recipe, out), check=True, capture_output=True)
+    assert len(shards(out)) == VIEWS
+    return out
+
+
+def without_timing(out: Path) -> dict[str, bytes]:
+    """Shard bytes but for each sample json's timing, which measures wall time."""
+    import json
+
+    from dsgen.storage.shards import read_samples
+
+    result = {}
+    for p in sorted(out.rglob("*.tar")):
+        for key, m in read_samples(p):
+            meta = json.loads(m["json"])
+            meta.pop("timing")
+            result[key] = (m["attrs.exr"], m["ref.exr"], json.dumps(meta, sort_keys=True))
+    return result
+
+
+def test_two_worker_processes_write_the_sequential_bytes(recipe, sequential, tmp_path):
+    out = tmp_path / "w2"
+    subprocess.run(args(recipe, out, "--workers", "2"), check=True, capture_output=True)
+    assert without_timing(out) == without_timing(sequential)
+    assert (out / "dataset.json").exists()
+
+
+def test_a_ray_cluster_writes_the_sequential_bytes(recipe, sequential, tmp_path, mi):
+    ray = pytest.importorskip("ray")
+    from dsgen.render.run import render_dataset
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        cfg = RenderConfig(
+            effect="ao",
+            scenes=(str(recipe),),
+            views=VIEWS,
+            test_views=0,
+            res=24,
+            spp=8,
+            shard_size=1,
+        )
+        report = render_dataset(cfg, tmp_path / "ray", executor="ray", show_progress=False)
+    finally:
+        ray.shutdown()
+    assert report.views == VIEWS and report.manifest["complete"]
+    assert without_timing(tmp_path / "ray") == without_timing(sequential)
+
+
+def test_slices_from_separate_processes_finalise_into_the_same_data_set(
+    recipe, sequential, tmp_path
+):
+    out = tmp_path / "sliced"
+    jobs = [
+        subprocess.Popen(
+            args(recipe, out, "--task-index", str(i), "--num-tasks", "4"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for i in range(4)
+    ]
+    for j in jobs:
+        assert j.wait() == 0, j.stderr.read().decode()
+    assert not (out / "dataset.json").exists()  # slices leave the manifest to --finalize
+    done = subprocess.run(
+        args(recipe, out, "--finalize"), check=True, capture_output=True, text=True
+    )
+    assert "0 tasks missing" in done.stdout
+    assert without_timing(out) == without_timing(sequential)
+
+
+def test_finalize_reports_missing_tasks(recipe, tmp_path):
+    out = tmp_path / "half"
+    subprocess.run(
+        args(recipe, out, "--task-index", "0", "--num-tasks", "2"), check=True, capture_output=True
+    )
+    done = subprocess.run(
+        args(recipe, out, "--finalize"), check=True, capture_output=True, text=True
+    )
+    assert f"{VIEWS // 2} tasks missing: train/sc-000001.tar" in done.stdout
+
+
+def wait_for_shards(out: Path, n: int, timeout: float = 120) -> None:
+    deadline = time.time() + timeout
+    while len(list(out.rglob("*.tar"))) < n and time.time() < deadline:
+        time.sleep(0.02)
+
+
+@pytest.fixture(scope="module")
+def slow_sequential(recipe, tmp_path_factory):
+    out = tmp_path_factory.mktemp("slow") / "ds"
+    subprocess.run(args(recipe, out, **SLOW), check=True, capture_output=True)
+    return out
+
+
+@pytest.mark.parametrize("victim", ["worker", "driver"])
+def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_path, victim):
+    out = tmp_path / victim
+    cmd = args(recipe, out, "--workers", "2", **SLOW)
+    driver = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    wait_for_shards(out, 1)
+    if victim == "driver":
+        os.killpg(driver.pid, signal.SIGKILL)  # the driver and its workers, at once
+    else:
+        children = subprocess.run(
+            ["pgrep", "-P", str(driver.pid)], capture_output=True, text=True
+        ).stdout.split()
+        workers = [
+            c
+            for c in children
+            if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode("latin1")
+        ]
+        assert workers, children
+        os.kill(int(workers[-1]), signal.SIGKILL)
+    driver.wait(timeout=120)
+    if victim == "worker":
+        assert driver.returncode != 0  # a dead worker stops the render with an error
+    subprocess.run(["pkill", "-9", "-g", str(driver.pid)], capture_output=True)
+    present = len(list(out.rglob("*.tar")))
+    assert present < SLOW["views"], present  # interrupted for real
+    subprocess.run(cmd, check=True, capture_output=True)
+    assert without_timing(out) == without_timing(slow_sequential)
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_ddp_training_on_two_cpu_processes(recipe, tmp_path, mi):
+    from dsgen.render.run import render_dataset
+
+    cfg = RenderConfig(
+        effect="ao",
+        scenes=(str(recipe),),
+        views=6,
+        test_views=0,
+        val_fraction=0.0,
+        res=16,
+        spp=2,
+        shard_size=1,
+    )
+    render_dataset(cfg, tmp_path / "ds", show_progress=False)
+    torchrun = Path(sys.executable).with_name("torchrun")
+    cmd = [
+        str(torchrun),
+        "--nproc-per-node",
+        "2",
+        "--master-port",
+        "29517",
+        "-m",
+        "dsgen",
+        "train",
+        str(tmp_path / "ds"),
+        "--out",
+        str(tmp_path / "run"),
+        "--steps",
+        "4",
+        "--batch-size",
+        "2",
+        "--checkpoint-every",
+        "2",
+        "--device",
+        "cpu",
+    ]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    import torch
+
+    state = torch.load(tmp_path / "run/checkpoint.pt", weights_only=True)
+    assert state["step"] == 4
+    resumed = subprocess.run(
+        [*cmd[:-4], "--steps", "6", "--checkpoint-every", "2", "--device", "cpu", "--resume"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert torch.load(tmp_path / "run/checkpoint.pt", weights_only=True)["step"] == 6
