@@ -38,7 +38,8 @@ test: setup
 
 # Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
 bench: setup
-	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py && ../$(PY) bench_train.py
+	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py && ../$(PY) bench_train.py \
+		&& ../$(PY) bench_scale.py
 
 # ruff check and format check.
 lint: setup
