@@ -229,3 +229,21 @@ def test_ddp_training_on_two_cpu_processes(recipe, tmp_path, mi):
     )
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert torch.load(tmp_path / "run/checkpoint.pt", weights_only=True)["step"] == 6
+
+
+def test_augment_on_ray_equals_local(recipe, sequential, tmp_path):
+    import shutil
+
+    ray = pytest.importorskip("ray")
+    from dsgen.datasets import augment_dataset
+
+    shutil.copytree(sequential, tmp_path / "local")
+    shutil.copytree(sequential, tmp_path / "ray")
+    augment_dataset(tmp_path / "local", show_progress=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        meta = augment_dataset(tmp_path / "ray", show_progress=False, executor="ray")
+    finally:
+        ray.shutdown()
+    assert meta["samples"]["train"] + meta["samples"]["val"] == 6 * VIEWS
+    assert shards(tmp_path / "ray") == shards(tmp_path / "local")

@@ -195,6 +195,8 @@ def augment_cmd(
     allow_env_flips: Annotated[
         bool, _opt("Flip ibl/do data although the map is not mirrored.")
     ] = False,
+    executor: Annotated[str, _opt("local, or ray: one Ray task per shard.")] = "local",
+    address: Annotated[str | None, _opt("Ray cluster address (e.g. auto).")] = None,
 ):
     """Rotate (90 degree steps) and flip every base sample, vectors transformed with the image."""
     from dsgen import augment
@@ -202,7 +204,7 @@ def augment_cmd(
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
     try:
-        meta = augment_dataset(dataset, out, transforms, allow_env_flips)
+        meta = augment_dataset(dataset, out, transforms, allow_env_flips, True, executor, address)
     except (ValueError, OSError) as e:
         _fail(e)
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())

@@ -49,8 +49,11 @@ def augment_dataset(
     transforms: tuple[str, ...] = augment.PAPER_SIX,
     allow_env_flips: bool = False,
     show_progress: bool = True,
+    executor: str = "local",
+    address: str | None = None,
 ) -> dict:
-    """Write every transform of every base sample; in place (new `-aug` shards) or into `out`.
+    """Write every transform of every base sample; in place (new `-aug` shards) or into `out`,
+    shard by shard here or as one Ray task per shard (`executor='ray'`).
 
     Each output shard is written under a temporary name and renamed when complete, so an
     interrupted run resumes where it stopped and ends with the same bytes.
@@ -73,27 +76,30 @@ def augment_dataset(
     done = meta.get("augmentation")
     if in_place and done and done["transforms"] != list(transforms):
         raise ValueError(f"'{ds}' is already augmented with {done['transforms']}")
+    if executor not in ("local", "ray"):
+        raise ValueError(f"unknown executor {executor!r}; known: local, ray")
     todo = [t for t in transforms if not (in_place and t == "id")]
-    attrs, ref = _layout(meta)
     shards = base_shards(ds, meta)
     counts = {s["path"]: s["samples"] for s in meta["shards"]}
-    progress, bar = _progress(sum(counts[s] for s in shards) * len(todo), "augment", show_progress)
+    jobs = [(rel, out / (rel[:-4] + AUG_SUFFIX + ".tar" if in_place else rel)) for rel in shards]
+    jobs = [(rel, target) for rel, target in jobs if not target.exists()]
+    total = sum(counts[s] for s in shards) * len(todo)
+    progress, bar = _progress(total, "augment", show_progress)
     with progress:
-        for rel in shards:
-            target = out / (rel[:-4] + AUG_SUFFIX + ".tar" if in_place else rel)
-            if target.exists():
-                progress.advance(bar, counts[rel] * len(todo))
-                continue
-            with ShardWriter(target) as writer:
-                for key, members in read_samples(ds / rel):
-                    arrays, reference, info = decode_sample(members)
-                    for name in todo:
-                        a, m = augment.transform({**arrays, ref.name: reference}, info, name)
-                        m["source"] = key
-                        new_key = key if name == "id" else f"{key}-{name}"
-                        sample = Sample(new_key, {b.name: a[b.name] for b in attrs}, a[ref.name], m)
-                        writer.write(new_key, sample.members(attrs, ref))
-                        progress.advance(bar)
+        progress.update(bar, completed=total - sum(counts[rel] for rel, _ in jobs) * len(todo))
+        if executor == "ray":
+            import ray
+
+            if not ray.is_initialized():
+                ray.init(address=address, log_to_driver=False)
+            remote = ray.remote(num_cpus=1, max_retries=3, retry_exceptions=True)(augment_shard)
+            refs = [remote.remote(str(ds / rel), str(target), todo, meta) for rel, target in jobs]
+            while refs:
+                done, refs = ray.wait(refs, num_returns=1)
+                progress.advance(bar, ray.get(done[0]))
+        else:
+            for rel, target in jobs:
+                progress.advance(bar, augment_shard(ds / rel, target, todo, meta))
     for stale in out.glob("*/*.tmp"):  # left by an interrupted run; every shard is done now
         stale.unlink()
     if not in_place:
@@ -106,6 +112,23 @@ def augment_dataset(
         "source": str(ds.resolve()),
     }
     return manifest.refresh(out, meta)
+
+
+def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict) -> int:
+    """Write `target`: every transform of every sample of shard `source`; samples written."""
+    attrs, ref = _layout(meta)
+    written = 0
+    with ShardWriter(Path(target)) as writer:
+        for key, members in read_samples(Path(source)):
+            arrays, reference, info = decode_sample(members)
+            for name in transforms:
+                a, m = augment.transform({**arrays, ref.name: reference}, info, name)
+                m["source"] = key
+                new_key = key if name == "id" else f"{key}-{name}"
+                sample = Sample(new_key, {b.name: a[b.name] for b in attrs}, a[ref.name], m)
+                writer.write(new_key, sample.members(attrs, ref))
+                written += 1
+    return written
 
 
 def verify(ds: Path, show_progress: bool = True) -> list[str]:
