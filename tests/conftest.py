@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -60,3 +62,28 @@ def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0
     attributes = render_attributes(rs, camera, light, table)
     view = SimpleNamespace(camera=camera, light=light, materials=materials, seed=seed)
     return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed))
+
+
+def ground(size: float = 6.0) -> trimesh.Trimesh:
+    """A slab whose top face is the plane y = 0."""
+    m = trimesh.creation.box((size, 0.2, size))
+    m.apply_translation([0, -0.1, 0])
+    return m
+
+
+def ball(radius: float, centre, subdivisions: int = 2) -> trimesh.Trimesh:
+    m = trimesh.creation.icosphere(subdivisions, radius)
+    m.apply_translation(centre)
+    return m
+
+
+def write_recipe(folder, name: str, split: str, meshes: dict) -> Path:
+    """A user recipe `<name>.toml` in `folder` listing mesh files written from trimesh meshes."""
+    folder = Path(folder)
+    lines = [f'name = "{name}"', f'split = "{split}"']
+    for filename, mesh in meshes.items():
+        mesh.export(folder / filename)
+        lines += ["[[mesh]]", f'path = "{filename}"']
+    path = folder / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -22,27 +22,18 @@ from dsgen.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.storage.shards import read_samples
-from tests.conftest import box, view_context
+from tests.conftest import ball, box, ground, view_context, write_recipe
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
-    d = tmp_path_factory.mktemp("aug")
-    floor = trimesh.creation.box((6, 0.2, 6))
-    floor.apply_translation([0, -0.1, 0])
-    floor.export(d / "floor.obj")
-    ball = trimesh.creation.icosphere(3, 0.6)
-    ball.apply_translation([0.3, 0.6, 0.1])
-    ball.export(d / "ball.ply")
-    crate = trimesh.creation.box((0.8, 1.2, 0.7))
-    crate.apply_translation([-1.0, 0.6, -0.4])
-    crate.export(d / "crate.stl")
-    path = d / "aug.toml"
-    path.write_text(
-        'name = "aug"\nsplit = "train"\n'
-        + "".join(f'[[mesh]]\npath = "{m}"\n' for m in ("floor.obj", "ball.ply", "crate.stl"))
-    )
-    return path
+    crate = box((0.8, 1.2, 0.7), (-1.0, 0.6, -0.4), "crate")
+    meshes = {
+        "floor.obj": ground(),
+        "ball.ply": ball(0.6, [0.3, 0.6, 0.1], 3),
+        "crate.stl": trimesh.Trimesh(crate.vertices, crate.faces),
+    }
+    return write_recipe(tmp_path_factory.mktemp("aug"), "aug", "train", meshes)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import json
 import numpy as np
 import OpenEXR
 import pytest
-import trimesh
 from typer.testing import CliRunner
 
 from dsgen import sample
@@ -19,24 +18,17 @@ from dsgen.effects.base import Range, make_params
 from dsgen.plan import RenderConfig
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage.shards import read_samples
+from tests.conftest import ball, ground, write_recipe
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fx")
-    floor = trimesh.creation.box((6, 0.2, 6))
-    floor.apply_translation([0, -0.1, 0])
-    floor.export(d / "floor.obj")
-    for i, x in enumerate((-1.0, 0.8)):
-        ball = trimesh.creation.icosphere(2, 0.5)
-        ball.apply_translation([x, 0.5, 0.2 * i])
-        ball.export(d / f"ball{i}.ply")
-    path = d / "fx.toml"
-    path.write_text(
-        'name = "fx"\nsplit = "train"\n'
-        + "".join(f'[[mesh]]\npath = "{m}"\n' for m in ("floor.obj", "ball0.ply", "ball1.ply"))
-    )
-    return path
+    meshes = {
+        "floor.obj": ground(),
+        "ball0.ply": ball(0.5, [-1.0, 0.5, 0.0]),
+        "ball1.ply": ball(0.5, [0.8, 0.5, 0.2]),
+    }
+    return write_recipe(tmp_path_factory.mktemp("fx"), "fx", "train", meshes)
 
 
 def exr_channels(data: bytes) -> list[str]:

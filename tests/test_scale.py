@@ -11,27 +11,17 @@ import time
 from pathlib import Path
 
 import pytest
-import trimesh
 
 from dsgen.plan import RenderConfig
+from tests.conftest import ball, ground, write_recipe
 
 VIEWS = 8
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
-    d = tmp_path_factory.mktemp("scale")
-    floor = trimesh.creation.box((6, 0.2, 6))
-    floor.apply_translation([0, -0.1, 0])
-    floor.export(d / "floor.obj")
-    ball = trimesh.creation.icosphere(2, 0.6)
-    ball.apply_translation([0.3, 0.6, 0.1])
-    ball.export(d / "ball.ply")
-    path = d / "sc.toml"
-    path.write_text(
-        'name = "sc"\nsplit = "train"\n[[mesh]]\npath = "floor.obj"\n[[mesh]]\npath = "ball.ply"\n'
-    )
-    return path
+    meshes = {"floor.obj": ground(), "ball.ply": ball(0.6, [0.3, 0.6, 0.1])}
+    return write_recipe(tmp_path_factory.mktemp("scale"), "sc", "train", meshes)
 
 
 def args(recipe, out: Path, *extra: str, views: int = VIEWS, res: int = 24, spp: int = 8):

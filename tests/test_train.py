@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 import torch
-import trimesh
 
 from dsgen import augment
 from dsgen.effects import EFFECTS
@@ -17,28 +16,15 @@ from dsgen.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 from dsgen.train import TrainConfig, load_model, train
+from tests.conftest import ball, ground, write_recipe
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
     d = tmp_path_factory.mktemp("tr")
-    floor = trimesh.creation.box((6, 0.2, 6))
-    floor.apply_translation([0, -0.1, 0])
-    floor.export(d / "floor.obj")
-    for i, (x, z) in enumerate(((-0.8, 0.0), (0.7, -0.5), (0.2, 0.9))):
-        ball = trimesh.creation.icosphere(2, 0.45)
-        ball.apply_translation([x, 0.45, z])
-        ball.export(d / f"ball{i}.ply")
-    (d / "tr.toml").write_text(
-        'name = "tr"\nsplit = "train"\n'
-        + "".join(
-            f'[[mesh]]\npath = "{m}"\n'
-            for m in ("floor.obj", "ball0.ply", "ball1.ply", "ball2.ply")
-        )
-    )
-    test = d / "tt.toml"
-    test.write_text((d / "tr.toml").read_text().replace('"tr"', '"tt"').replace("train", "test"))
-    return d / "tr.toml", test
+    balls = [ball(0.45, [x, 0.45, z]) for x, z in ((-0.8, 0.0), (0.7, -0.5), (0.2, 0.9))]
+    meshes = {"floor.obj": ground(), **{f"ball{i}.ply": b for i, b in enumerate(balls)}}
+    return write_recipe(d, "tr", "train", meshes), write_recipe(d, "tt", "test", meshes)
 
 
 @pytest.fixture(scope="module")

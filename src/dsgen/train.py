@@ -114,13 +114,11 @@ class Log:
     def __init__(self, run: Path):
         self.jsonl = open(run / "metrics.jsonl", "a")
         self.csv_path = run / "metrics.csv"
-        self.tb = None
         try:
             from torch.utils.tensorboard import SummaryWriter
-
-            self.tb = SummaryWriter(str(run / "tensorboard"))
-        except ImportError:
-            pass
+        except ImportError:  # tensorboard is optional
+            SummaryWriter = None
+        self.tb = SummaryWriter(str(run / "tensorboard")) if SummaryWriter else None
 
     def write(self, row: dict) -> None:
         self.jsonl.write(json.dumps(row) + "\n")
