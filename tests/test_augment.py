@@ -22,7 +22,7 @@ from dsgen.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.storage.shards import read_samples
-from tests.conftest import ball, box, ground, view_context, write_recipe
+from tests.conftest import ball, box, ground, tiny, view_context, write_recipe
 
 
 @pytest.fixture(scope="module")
@@ -44,14 +44,10 @@ def rendered(recipe, tmp_path_factory, mi):
     out = {}
     root = tmp_path_factory.mktemp("effects")
     for name in EFFECTS:
-        cfg = RenderConfig(
-            effect=name,
-            scenes=(str(recipe),),
-            views=1,
-            test_views=0,
-            val_fraction=0.0,
+        cfg = tiny(
+            recipe,
+            name,
             res=24,
-            spp=2,
             attributes="all",
             params={"moving": "1", "length": "6"} if name == "mb" else {},
         )
@@ -160,16 +156,7 @@ def test_online_transform_equals_the_baked_sample(recipe, tmp_path, mi):
     from dsgen.datasets import augment_dataset
     from dsgen.render.run import render_dataset
 
-    cfg = RenderConfig(
-        effect="ao",
-        scenes=(str(recipe),),
-        views=2,
-        test_views=0,
-        val_fraction=0.0,
-        res=16,
-        spp=2,
-        attributes="all",
-    )
+    cfg = tiny(recipe, "ao", views=2, attributes="all")
     render_dataset(cfg, tmp_path / "ds", show_progress=False)
     augment_dataset(tmp_path / "ds", show_progress=False)
     base = dict(read_samples(tmp_path / "ds/train/aug-000000.tar"))
@@ -248,16 +235,7 @@ def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
 def dataset_with_shards(recipe, out: Path, views: int = 12):
     from dsgen.render.run import render_dataset
 
-    cfg = RenderConfig(
-        effect="ao",
-        scenes=(str(recipe),),
-        views=views,
-        test_views=0,
-        val_fraction=0.25,
-        res=24,
-        spp=2,
-        shard_size=1,
-    )
+    cfg = tiny(recipe, "ao", views=views, val_fraction=0.25, res=24, shard_size=1)
     render_dataset(cfg, out, show_progress=False)
 
 
@@ -366,17 +344,7 @@ def test_stats_and_merge(recipe, tmp_path, mi):
     assert s["min"] <= s["p1"] <= s["p50"] <= s["p99"] <= s["max"]
     with pytest.raises(ValueError, match="sample key 'aug-000000' is in both"):
         merge([tmp_path / "x", tmp_path / "x"], tmp_path / "xx")
-    cfg = RenderConfig(
-        effect="ao",
-        scenes=(str(recipe),),
-        views=4,
-        test_views=0,
-        val_fraction=0.25,
-        res=24,
-        spp=2,
-        shard_size=1,
-        seed=9,
-    )
+    cfg = tiny(recipe, "ao", views=4, val_fraction=0.25, res=24, shard_size=1, seed=9)
     render_dataset(cfg, tmp_path / "y", show_progress=False)
     with pytest.raises(ValueError, match="sample key"):
         merge([tmp_path / "x", tmp_path / "y"], tmp_path / "xy")  # same scene, same view keys

@@ -15,10 +15,9 @@ from dsgen import sample
 from dsgen.cli import app
 from dsgen.effects import EFFECTS, get_effect
 from dsgen.effects.base import Range, make_params
-from dsgen.plan import RenderConfig
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage.shards import read_samples
-from tests.conftest import ball, ground, write_recipe
+from tests.conftest import ball, ground, tiny, write_recipe
 
 
 @pytest.fixture(scope="module")
@@ -43,16 +42,7 @@ def test_every_effect_renders_a_shard_with_its_declared_channels(mi, recipe, tmp
     from dsgen.render.run import render_dataset
 
     spec = get_effect(name)
-    cfg = RenderConfig(
-        effect=name,
-        scenes=(str(recipe),),
-        views=1,
-        test_views=0,
-        val_fraction=0.0,
-        res=16,
-        spp=2,
-        attributes=which,
-    )
+    cfg = tiny(recipe, name, attributes=which)
     report = render_dataset(cfg, tmp_path / name, show_progress=False)
     assert report.manifest["samples"]["train"] == 1
     ((key, members),) = list(read_samples(tmp_path / name / "train" / "fx-000000.tar"))
@@ -130,16 +120,7 @@ def test_environment_map_is_recorded_with_its_checksum(recipe, tmp_path, mi):
     from dsgen.render.run import render_dataset
     from dsgen.scene import envmaps
 
-    cfg = RenderConfig(
-        effect="ibl",
-        scenes=(str(recipe),),
-        views=1,
-        test_views=0,
-        val_fraction=0.0,
-        res=16,
-        spp=2,
-        params={"envmap": "sky"},
-    )
+    cfg = tiny(recipe, "ibl", params={"envmap": "sky"})
     meta = render_dataset(cfg, tmp_path / "i", show_progress=False).manifest
     path = envmaps.resolve("sky").resolve()
     assert meta["files"]["envmap"] == {
@@ -174,16 +155,7 @@ def test_builtin_envmaps_are_what_the_generator_makes(tmp_path):
 def test_effect_parameters_are_recorded_per_view(recipe, tmp_path, mi):
     from dsgen.render.run import render_dataset
 
-    cfg = RenderConfig(
-        effect="dof",
-        scenes=(str(recipe),),
-        views=2,
-        test_views=0,
-        val_fraction=0.0,
-        res=16,
-        spp=2,
-        params={"coc": "3:5"},
-    )
+    cfg = tiny(recipe, "dof", views=2, params={"coc": "3:5"})
     render_dataset(cfg, tmp_path / "d", show_progress=False)
     metas = [json.loads(m["json"]) for _, m in read_samples(tmp_path / "d/train/fx-000000.tar")]
     cocs = [m["effect_view"]["coc_px_at_infinity"] for m in metas]

@@ -12,11 +12,10 @@ import torch
 from dsgen import augment
 from dsgen.effects import EFFECTS
 from dsgen.loader import Layout, ShardDataset
-from dsgen.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 from dsgen.train import TrainConfig, load_model, train
-from tests.conftest import ball, ground, write_recipe
+from tests.conftest import ball, ground, tiny, write_recipe
 
 
 @pytest.fixture(scope="module")
@@ -34,16 +33,7 @@ def datasets(recipe, tmp_path_factory, mi):
     root = tmp_path_factory.mktemp("trds")
     out = {}
     for name in EFFECTS:
-        cfg = RenderConfig(
-            effect=name,
-            scenes=tuple(map(str, recipe)),
-            views=4,
-            test_views=2,
-            val_fraction=0.25,
-            res=16,
-            spp=2,
-            shard_size=2,
-        )
+        cfg = tiny(recipe, name, views=4, test_views=2, val_fraction=0.25, shard_size=2)
         render_dataset(cfg, root / name, show_progress=False)
         out[name] = root / name
     return out
