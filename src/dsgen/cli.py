@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 app = typer.Typer(
-    help="Deep Shading data sets: render attribute buffers and references, preview them.",
+    help="Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
