@@ -118,8 +118,8 @@ def test_loader_splits_shards_across_ranks(datasets, monkeypatch):
     for rank in (0, 1):
         monkeypatch.setenv("RANK", str(rank))
         monkeypatch.setenv("WORLD_SIZE", "2")
-        ds = ShardDataset(datasets["ao"], "train", loop=False, shuffle=0)
-        keys[rank] = [k for k, *_ in ds.samples(np.random.default_rng(0))]
+        ds = ShardDataset(datasets["ao"], "train", loop=False)  # shuffled shard order
+        keys[rank] = [k for k, *_ in ds.samples()]
     assert keys[0] and keys[1] and not set(keys[0]) & set(keys[1])
     assert len(keys[0]) + len(keys[1]) == 3  # 4 views, val fraction 0.25
 

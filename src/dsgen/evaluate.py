@@ -41,13 +41,12 @@ def evaluate(
     """Per-scene and overall mean SSIM / DSSIM; writes eval-<split>.json and .png in the run."""
     model, layout, _ = load_model(run)
     data = ShardDataset(ds, split, loop=False, shuffle=0)
-    decoded = list(data.samples(np.random.default_rng(0)))
-    if not decoded:
-        raise ValueError(f"no {split} samples in '{ds}'")
-    mean = float(np.mean([ref.mean() for _, _, ref, _ in decoded]))
+    mean = 0.0
+    if with_baseline and "L" not in layout.inputs:  # the constant baseline needs one more pass
+        mean = float(np.mean([ref.mean() for _, _, ref, _ in data.samples()]))
     per_scene: dict[str, list] = {}
     rows = []
-    for key, arrays, ref, meta in decoded:
+    for key, arrays, ref, meta in data.samples():  # streamed: one sample in memory at a time
         pred = predict(model, layout, arrays, ref)
         entry = {"ssim": image_ssim(pred, ref)}
         if with_baseline:

@@ -103,26 +103,33 @@ class ShardDataset(IterableDataset):
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
         self.seed, self.loop, self.shuffle = seed, loop, shuffle
 
-    def samples(self, rng: np.random.Generator):
-        """Decoded (key, arrays, reference, meta) of this worker's share, one pass."""
+    def samples(self, epoch: int = 0):
+        """Decoded (key, arrays, reference, meta) of this worker's share of one pass.
+
+        Every worker and rank draws the same shard order for an epoch, then takes its own
+        shards (or, with fewer shards than parts, its own samples), so parts never overlap.
+        """
         info = get_worker_info()
         worker, workers = (info.id, info.num_workers) if info else (0, 1)
         rank, world = _rank()
         part, parts = rank * workers + worker, world * workers
-        order = rng.permutation(len(self.shards)) if self.shuffle else range(len(self.shards))
+        order = np.arange(len(self.shards))
+        if self.shuffle:
+            order = np.random.default_rng([self.seed, epoch]).permutation(order)
+        by_shard = len(order) >= parts
         index = 0
-        for i in order:
+        for i in order[part::parts] if by_shard else order:
             for key, members in read_samples(self.ds / self.shards[i]):
-                if index % parts == part:
+                if by_shard or index % parts == part:
                     yield (key, *decode(members))
                 index += 1
 
     def __iter__(self):
         info = get_worker_info()
         rng = np.random.default_rng([self.seed, info.id if info else 0, _rank()[0]])
-        buffer = []
+        buffer, epoch = [], 0
         while True:
-            for _, arrays, ref, meta in self.samples(rng):
+            for _, arrays, ref, meta in self.samples(epoch):
                 name = self.transforms[rng.integers(len(self.transforms))]
                 if name != "id":
                     both, _ = augment.transform({**arrays, self.layout.reference: ref}, meta, name)
@@ -132,6 +139,7 @@ class ShardDataset(IterableDataset):
                     buffer.append(example)
                     if len(buffer) >= max(1, self.shuffle):
                         yield buffer.pop(rng.integers(len(buffer)))
+            epoch += 1
             if not self.loop:
                 break
         while buffer:

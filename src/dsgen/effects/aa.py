@@ -41,7 +41,6 @@ SPEC = EffectSpec(
     u0=8,
     levels=1,
     kernel=5,
-    resolution=256,
     spp=64,
     test_spp=64,
     params=AAParams,

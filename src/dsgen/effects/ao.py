@@ -54,7 +54,6 @@ SPEC = EffectSpec(
     mono=True,
     u0=8,
     levels=6,
-    kernel=3,
     resolution=512,
     spp=64,
     test_spp=1024,

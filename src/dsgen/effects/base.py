@@ -86,19 +86,21 @@ class EffectSpec:
     reference: str
     """Schema name of the reference buffer."""
     mono: bool
-    u0: int
-    levels: int
-    kernel: int
-    resolution: int
-    """Default image size (square), pixels."""
-    spp: int
-    """Default samples per pixel of train and val references."""
-    test_spp: int
-    """Default samples per pixel of test references (noise-free)."""
+    """One network for single colour channels (Table 1 "Mono"), else one for RGB."""
     params: type
     """Frozen dataclass of the effect's parameters, each field with a default."""
     make_renderer: Callable[[Any], Renderer]
     """params -> view renderer; imports the renderer side."""
+    u0: int = 16
+    """Kernels on level 0; defaults are Table 1's most common row (u0 16, 5 levels, 3 x 3)."""
+    levels: int = 5
+    kernel: int = 3
+    resolution: int = 256
+    """Default image size (square), pixels (paper: 512 for AO, 256 for the rest)."""
+    spp: int = 256
+    """Default samples per pixel of train and val references (paper: 64 for AO, 256 else)."""
+    test_spp: int = 2048
+    """Default samples per pixel of test references (noise-free)."""
     texture_prob: float = 0.5
     """Default chance an object is textured (paper: textures make blur effects learnable)."""
     bakes_environment: bool = False

@@ -61,12 +61,6 @@ SPEC = EffectSpec(
     inputs=("Ns", "Ps", "Ldiff"),
     reference="RGB",
     mono=True,
-    u0=16,
-    levels=5,
-    kernel=3,
-    resolution=256,
-    spp=256,
-    test_spp=2048,
     params=GIParams,
     make_renderer=make_renderer,
 )

@@ -52,11 +52,16 @@ def run_task(
     return task.count, renderer.render_seconds - before, renderer.variant
 
 
+def local_renderer(cfg: RenderConfig, variant: str | None, threads: int):
+    """The Renderer this process uses for `cfg` (created once)."""
+    return _worker_renderer(cfg.to_json(), variant, threads)
+
+
 def in_process(
     cfg: RenderConfig, out: Path, variant, tasks: list[Task], threads: int, tick: Tick
 ) -> tuple[float, set[str]]:
     """Run the tasks one after another here; (render seconds, variants)."""
-    renderer = _worker_renderer(cfg.to_json(), variant, threads)
+    renderer = local_renderer(cfg, variant, threads)
     before = renderer.render_seconds
     for task in tasks:
         renderer.run_task(out, task, lambda: tick(1))

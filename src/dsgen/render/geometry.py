@@ -46,23 +46,23 @@ class RenderScene:
         self.origins = mi.Point3f(self.rest_origins.astype(np.float32).T)
         """Per-object bounding-box minimum, the origin of its box-mapped texture coordinates."""
         self.probe = RayProbe(self.mi_scene)
-        self._params = mi.traverse(self.mi_scene)
         self._keys = [f"{k}.vertex_positions" for k in shapes]
 
     @contextmanager
     def displaced(self):
         """Context in which `move(offsets)` translates objects; they are back at rest after it."""
         rest = {}
+        params = mi.traverse(self.mi_scene)  # only motion blur moves meshes
 
         def move(offsets: dict[int, np.ndarray]) -> mi.Point3f:
             """Translate object k by offsets[k] (world, metres) from rest; new texture origins."""
             for k, offset in offsets.items():
                 key = self._keys[k]
                 if k not in rest:
-                    rest[k] = np.array(self._params[key], np.float32)
+                    rest[k] = np.array(params[key], np.float32)
                 moved = rest[k].reshape(-1, 3) + np.asarray(offset, np.float32)
-                self._params[key] = mi.Float(moved.ravel())
-            self._params.update()
+                params[key] = mi.Float(moved.ravel())
+            params.update()
             origins = self.rest_origins.copy()
             for k, offset in offsets.items():
                 origins[k] += offset
@@ -72,9 +72,9 @@ class RenderScene:
             yield move
         finally:
             for k, positions in rest.items():
-                self._params[self._keys[k]] = mi.Float(positions)
+                params[self._keys[k]] = mi.Float(positions)
             if rest:
-                self._params.update()
+                params.update()
 
     def object_index(self, si: mi.SurfaceInteraction3f) -> mi.UInt32:
         """The dsgen object index of each hit (0 where nothing was hit; mask those)."""

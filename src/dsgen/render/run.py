@@ -89,11 +89,19 @@ def render_dataset(
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     recipes = resolve_scenes(cfg.scenes)
-    for r in recipes:  # every scene loads (and so is checked) before anything is written
-        load(r)
     all_tasks = plan(cfg, recipes)
     mine = select(tasks or all_tasks, task_index, num_tasks)
     todo = [t for t in mine if not (out / t.shard).exists()]
+    # Every scene to render loads (and so is checked) before anything is written; rendering
+    # here, the renderer keeps them, elsewhere the workers load them again.
+    needed = {t.scene for t in todo}
+    if executor == "local" and workers == 1:
+        threads = 0  # this process keeps its own thread count (--threads)
+        executors.local_renderer(cfg, variant, threads).load_scenes(needed)
+    else:
+        for r in recipes:
+            if r.name in needed:
+                load(r)
     save_config(out, cfg)
     total = sum(t.count for t in mine)
     with Progress(
@@ -117,7 +125,6 @@ def render_dataset(
         if executor == "ray":
             seconds, variants = executors.on_ray(cfg, out, variant, todo, address, tick)
         elif workers == 1:
-            threads = executors.threads_per_worker(1)
             seconds, variants = executors.in_process(cfg, out, variant, todo, threads, tick)
         else:
             threads = executors.threads_per_worker(workers)
