@@ -96,3 +96,19 @@ def tiny(scenes, effect: str, **overrides):
     scenes = tuple(map(str, scenes)) if isinstance(scenes, list | tuple) else (str(scenes),)
     base = {"views": 1, "test_views": 0, "val_fraction": 0.0, "res": 16, "spp": 2}
     return RenderConfig(effect=effect, scenes=scenes, **{**base, **overrides})
+
+
+def ply_shapes(folder, objects, colours) -> dict:
+    """Mitsuba shape dicts of dsgen objects as PLY files with diffuse BSDFs, for cross-checks
+    against Mitsuba's own integrators."""
+    shapes = {}
+    for o, c in zip(objects, colours, strict=True):
+        path = Path(folder) / f"{o.name}.ply"
+        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
+        shapes[o.name] = {
+            "type": "ply",
+            "filename": str(path),
+            "face_normals": True,
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
+        }
+    return shapes

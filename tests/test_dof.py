@@ -9,7 +9,7 @@ from dsgen.camera import Camera, look_at
 from dsgen.effects.base import Range
 from dsgen.effects.dof import DoFParams, make_renderer
 from dsgen.scene.model import Material, PointLight, Scene
-from tests.conftest import box, view_context
+from tests.conftest import box, ply_shapes, view_context
 
 WHITE = Material((0.9, 0.9, 0.9), (0.0, 0.0, 0.0), 1.0)
 BLACK = Material((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0)
@@ -71,8 +71,6 @@ def test_blur_radius_of_a_small_square_is_what_dfocal_b_predicts(mi, z, F, B):
 
 
 def test_agrees_with_mitsuba_thinlens_and_direct_on_a_diffuse_scene(mi, tmp_path):
-    import trimesh
-
     from dsgen.render.sensor import sensor_dict
 
     objects = [
@@ -90,16 +88,7 @@ def test_agrees_with_mitsuba_thinlens_and_direct_on_a_diffuse_scene(mi, tmp_path
     out = make_renderer(DoFParams(coc=Range(6, 6), focus="2.4"))(ctx)
     R, F = out.params["aperture_radius"], out.params["focus_distance"]
 
-    shapes = {}
-    for o, c in zip(objects, colours, strict=True):
-        path = tmp_path / f"{o.name}.ply"
-        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
-        shapes[o.name] = {
-            "type": "ply",
-            "filename": str(path),
-            "face_normals": True,
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
-        }
+    shapes = ply_shapes(tmp_path, objects, colours)
     scene = mi.load_dict(
         {
             "type": "scene",

@@ -9,7 +9,7 @@ import trimesh
 from dsgen.camera import Camera, look_at
 from dsgen.scene import envmaps
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
-from tests.conftest import box, floor_and_wall, view_context
+from tests.conftest import box, floor_and_wall, ply_shapes, view_context
 
 
 def random_dirs(rng, n, up=None):
@@ -73,20 +73,6 @@ def test_phong_sampling_density_matches_its_pdf(mi):
     assert abs(is_est / uni_est - 1) < 0.02, (is_est, uni_est)
 
 
-def ply_shapes(mi, tmp_path, objects, colours):
-    shapes = {}
-    for o, c in zip(objects, colours, strict=True):
-        path = tmp_path / f"{o.name}.ply"
-        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
-        shapes[o.name] = {
-            "type": "ply",
-            "filename": str(path),
-            "face_normals": True,
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
-        }
-    return shapes
-
-
 def blocks(a, k=4):
     h, w = a.shape[:2]
     return a.reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
@@ -110,7 +96,7 @@ def test_gi_is_mitsubas_second_bounce(mi, tmp_path):
     scene = mi.load_dict(
         {
             "type": "scene",
-            **ply_shapes(mi, tmp_path, objects, colours),
+            **ply_shapes(tmp_path, objects, colours),
             "light": {
                 "type": "point",
                 "position": list(light.position),
@@ -191,7 +177,7 @@ def test_ibl_diffuse_agrees_with_mitsuba_envmap_path_tracer(mi, tmp_path):
     scene = mi.load_dict(
         {
             "type": "scene",
-            **ply_shapes(mi, tmp_path, [s], [rdiff]),
+            **ply_shapes(tmp_path, [s], [rdiff]),
             "sky": {"type": "envmap", "filename": env},
         }
     )
