@@ -5,7 +5,10 @@ STAMP   := .venv/.installed
 DEMO    := data/demo-ao
 RUN     := data/runs/demo-ao
 
-.PHONY: setup demo test bench lint clean llvm
+.PHONY: setup demo test bench lint clean llvm reproduce
+
+EFFECT  ?= ao
+PROFILE ?= cpu
 
 # Create .venv, install CPU torch first (a plain `torch` would pull a CUDA build), then dsgen.
 setup: llvm $(STAMP)
@@ -29,8 +32,14 @@ demo: setup
 	.venv/bin/dsgen augment $(DEMO)
 	.venv/bin/dsgen preview $(DEMO) --n 6
 	.venv/bin/dsgen train $(DEMO) --out $(RUN) --steps 300 --batch-size 8 --val-every 100 --resume
-	.venv/bin/dsgen evaluate $(RUN) $(DEMO) --split test --baseline
+	.venv/bin/dsgen evaluate $(RUN) $(DEMO) --split test --baseline all --same-time
+	.venv/bin/dsgen report $(RUN)
 	@echo "data set: $(DEMO)  previews: $(DEMO)/preview/*.png  run: $(RUN)  evaluation: $(RUN)/eval-test.png"
+
+# One Table 1 row end to end: render, train, evaluate against same-time classic shaders, report.
+# PROFILE=cpu fits about two hours on 2 cores; PROFILE=paper is the paper's size (GPU, cluster).
+reproduce: setup
+	bash scripts/reproduce.sh $(EFFECT) $(PROFILE)
 
 # Run the test suite (tiny renders; `-m slow` for the longer ones).
 test: setup
@@ -39,7 +48,8 @@ test: setup
 # Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
 bench: setup
 	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py && ../$(PY) bench_train.py \
-		&& ../$(PY) bench_scale.py
+		&& ../$(PY) bench_scale.py \
+		&& ../$(PY) bench_baselines.py
 
 # ruff check and format check.
 lint: setup

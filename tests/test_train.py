@@ -127,18 +127,19 @@ def test_loader_splits_shards_across_ranks(datasets, monkeypatch):
 def test_evaluate_shade_and_export(datasets, tmp_path):
     import onnxruntime
 
-    from dsgen.evaluate import evaluate, export_onnx, predict, shade
-    from dsgen.storage import exr
+    from dsgen.evaluate import evaluate, export_onnx, method, predict, shade
+    from dsgen.storage import exr, manifest
 
     train(
         TrainConfig(data=str(datasets["dof"]), out=str(tmp_path / "r"), steps=3, batch_size=2),
         show_progress=False,
     )
-    table = evaluate(tmp_path / "r", datasets["dof"], "test", with_baseline=True)
+    trivial = method("trivial", manifest.read(datasets["dof"]))
+    table = evaluate(tmp_path / "r", datasets["dof"], "test", [trivial])
     assert table["overall"]["samples"] == 2 and set(table["scenes"]) == {"tt"}
     o = table["overall"]
     assert -1 <= o["ssim"] <= 1 and o["dssim"] == pytest.approx((1 - o["ssim"]) / 2)
-    assert 0.5 < o["baseline_ssim"] <= 1  # L is the sharp version of the blurred reference
+    assert 0.5 < o["trivial_ssim"] <= 1  # L is the sharp version of the blurred reference
     assert (tmp_path / "r/eval-test.png").exists() and (tmp_path / "r/eval-test.json").exists()
 
     (key, members), *_ = list(read_samples(datasets["dof"] / "test/tt-000000.tar"))

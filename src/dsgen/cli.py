@@ -323,25 +323,146 @@ def train_cmd(
     typer.echo(f"trained {out}: step {last['step']}, loss {last.get('loss', float('nan')):.4f}")
 
 
+def _method_values(items: list[str], names: list[str]) -> dict[str, dict]:
+    """{'gtao': {'slices': '8'}} from ['gtao.slices=8']; a bare NAME=VALUE needs one method."""
+    out: dict[str, dict] = {n: {} for n in names}
+    for key, value in parse_params(items).items():
+        method, dot, name = key.rpartition(".")
+        if not dot:
+            if len(names) != 1:
+                raise ValueError(f"--param {key}: name the method, as METHOD.{key}=VALUE")
+            method, name = names[0], key
+        if method not in out:
+            raise ValueError(f"--param {key}: {method!r} is not among the --baseline methods")
+        out[method][name] = value
+    return out
+
+
 @app.command("evaluate")
 def evaluate_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     split: Annotated[str, _opt("train, val or test.")] = "test",
-    baseline: Annotated[bool, _opt("Also score the input's own shading (or a constant).")] = False,
+    baseline: Annotated[
+        list[str] | None,
+        _opt(
+            "A classic shader to score beside the network (repeatable; 'all': every method of "
+            "the effect; see 'dsgen baselines')."
+        ),
+    ] = None,
+    param: Annotated[
+        list[str] | None, _opt("Baseline setting METHOD.NAME=VALUE (repeatable).")
+    ] = None,
+    same_time: Annotated[
+        bool, _opt("Give each baseline the ladder setting of the network's time at 768 x 512.")
+    ] = False,
+    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "cpu",
 ):
-    """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall."""
-    from dsgen.evaluate import evaluate
+    """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
+    screen-space shaders (optionally at the network's run time)."""
+    from dsgen.evaluate import evaluate, method
+    from dsgen.storage import manifest
 
     try:
-        table = evaluate(run, dataset, split, baseline)
+        meta = manifest.read(dataset)
+        names = _expand(baseline or [], meta["effect"])
+        values = _method_values(param or [], names)
+        methods = [method(n, meta, values[n]) for n in names]
+        table = evaluate(run, dataset, split, methods, same_time, device=device)
     except (ValueError, OSError) as e:
         _fail(e)
-    keys = [k for k in table["overall"] if k != "samples"]
-    typer.echo(f"{'scene':<14} {'samples':>7} " + " ".join(f"{k:>14}" for k in keys))
-    for name, row in [*table["scenes"].items(), ("overall", table["overall"])]:
-        typer.echo(f"{name:<14} {row['samples']:>7} " + " ".join(f"{row[k]:>14.4f}" for k in keys))
+    if "same_time" in table:
+        t = table["same_time"]
+        typer.echo(f"same time on {t['device']}: network {t['network_ms']:.1f} ms at 768 x 512")
+        for name, m in t["methods"].items():
+            flag = "" if m["within_budget"] else "  (cheapest setting, still over)"
+            typer.echo(f"  {name:<16} {m['ms']:8.1f} ms  {_settings(m['params'])}{flag}")
+    _print_table(table)
     typer.echo(f"wrote {run}/eval-{split}.json and {run}/eval-{split}.png")
+
+
+def _expand(names: list[str], effect: str) -> list[str]:
+    """'all' stands for every method of the effect, trivial first."""
+    from dsgen.baselines import for_effect
+
+    out = []
+    for n in names:
+        out += [s.name for s in for_effect(effect)] if n == "all" else [n]
+    return list(dict.fromkeys(out))
+
+
+def _settings(params: dict) -> str:
+    return " ".join(f"{k}={v}" for k, v in params.items())
+
+
+def _print_table(table: dict) -> None:
+    keys = [k for k in table["overall"] if k != "samples"]
+    typer.echo(f"{'scene':<14} {'samples':>7} " + " ".join(f"{k:>16}" for k in keys))
+    for name, row in [*table["scenes"].items(), ("overall", table["overall"])]:
+        typer.echo(f"{name:<14} {row['samples']:>7} " + " ".join(f"{row[k]:>16.4f}" for k in keys))
+
+
+@app.command("baseline")
+def baseline_cmd(
+    dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
+    method_name: Annotated[str, typer.Option("--method", help="See 'dsgen baselines'.")],
+    split: Annotated[str, _opt("train, val or test.")] = "test",
+    param: Annotated[list[str] | None, _opt("Method setting NAME=VALUE (repeatable).")] = None,
+    preset: Annotated[str | None, _opt("A named setting of the method (e.g. paper).")] = None,
+    out: Annotated[
+        Path | None, _opt("Folder for its images (<key>.<method>.exr), json and sheet.")
+    ] = None,
+    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "cpu",
+):
+    """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
+    from dsgen.evaluate import method, score_baseline
+    from dsgen.storage import manifest
+
+    try:
+        meta = manifest.read(dataset)
+        m = method(method_name, meta, parse_params(param or []), preset)
+        table = score_baseline(dataset, split, m, out, device)
+    except (ValueError, OSError) as e:
+        _fail(e)
+    typer.echo(f"{m.name} on {dataset} ({split}): {_settings(table['methods'][m.name])}")
+    _print_table(table)
+    if out:
+        typer.echo(f"wrote {out}")
+
+
+@app.command("baselines")
+def baselines_cmd():
+    """The classic screen-space shaders per effect: paper, settings, presets and ladder."""
+    import dataclasses
+
+    from dsgen.baselines import BASELINES
+
+    for spec in sorted(BASELINES.values(), key=lambda s: (s.effect != "*", s.effect, s.name)):
+        typer.echo(f"{spec.name:<16} {spec.effect:<6} {spec.description}")
+        if spec.citation != "-":
+            typer.echo(f"{'':<23} {spec.citation}")
+        defaults = dataclasses.asdict(spec.params())
+        typer.echo(f"{'':<23} --param {' '.join(f'{k}={v}' for k, v in defaults.items())}")
+        for name, values in spec.presets.items():
+            typer.echo(f"{'':<23} --preset {name}: {_settings(values)}")
+        if spec.ladder:
+            rungs = ", ".join(_settings(r) for r in spec.ladder)
+            typer.echo(f"{'':<23} same-time ladder: {rungs}")
+
+
+@app.command("report")
+def report_cmd(
+    runs: Annotated[list[Path], typer.Argument(help="Training run folders, evaluated.")],
+    split: Annotated[str, _opt("The evaluated split.")] = "test",
+):
+    """Print the Table 1 rows of trained runs (Markdown), the paper's SSIM and ms beside."""
+    from dsgen.report import markdown, row
+
+    try:
+        rows = [row(r, split) for r in runs]
+    except (ValueError, OSError) as e:
+        _fail(e)
+    typer.echo(markdown(rows))
 
 
 @app.command("shade")

@@ -1,32 +1,38 @@
-"""Evaluating a Deep Shader on a split (paper Sec. 4.2 "Testing"): SSIM and DSSIM per scene and
-overall, an optional trivial baseline, and a picture of input / network / reference."""
+"""Evaluating Deep Shaders and classic screen-space shaders on a split (paper Sec. 4.2 "Testing",
+Sec. 5's same-time comparisons): SSIM and DSSIM per scene and overall, optional same-time
+budgets at 768 x 512, and a picture of input / network / baselines / reference."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from dsgen import timing
+from dsgen.baselines import BaselineSpec, Frame, get_baseline
+from dsgen.effects.base import make_params
 from dsgen.loader import Layout, ShardDataset
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet
-from dsgen.train import load_model
+from dsgen.schema import REFERENCES
+from dsgen.storage import manifest
+from dsgen.train import load_model, pick_device
+
+BATCH = 4
+"""Samples a baseline shades at once."""
 
 
 def predict(model, layout: Layout, arrays: dict[str, np.ndarray], ref: np.ndarray) -> np.ndarray:
     """The network's (H, W, C) image for one sample (mono: run once per colour channel)."""
+    device = next(model.parameters()).device
     with torch.no_grad():
-        outs = [model(x[None])[0] for x, _ in layout.examples(arrays, ref)]
-    return torch.cat(outs, 0).permute(1, 2, 0).numpy()
-
-
-def baseline(layout: Layout, arrays: dict[str, np.ndarray], ref: np.ndarray, mean: float):
-    """The input's own shading where the effect has one (L), else a constant image."""
-    if "L" in layout.inputs:
-        return arrays["L"][..., : ref.shape[-1]]
-    return np.full_like(ref, mean)
+        outs = [model(x[None].to(device))[0] for x, _ in layout.examples(arrays, ref)]
+    return torch.cat(outs, 0).permute(1, 2, 0).cpu().numpy()
 
 
 def image_ssim(a: np.ndarray, b: np.ndarray) -> float:
@@ -35,54 +41,228 @@ def image_ssim(a: np.ndarray, b: np.ndarray) -> float:
     return float(ssim(t(a), t(b)))
 
 
-def evaluate(
-    run: Path, ds: Path, split: str = "test", with_baseline: bool = False, sheet: int = 4
-) -> dict:
-    """Per-scene and overall mean SSIM / DSSIM; writes eval-<split>.json and .png in the run."""
-    model, layout, _ = load_model(run)
+@dataclass(frozen=True)
+class Method:
+    """A classic shader with its settings, ready to shade a data set's samples."""
+
+    spec: BaselineSpec
+    params: object
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def shade(self, samples: list[tuple[dict, dict]], effect_params: dict, device) -> np.ndarray:
+        """(N, H, W, C) float32 images of decoded samples [(arrays, sample json)]."""
+        frame = Frame.of(samples, effect_params, device)
+        with torch.no_grad():
+            out = self.spec.shade(frame, self.params)
+        return out.permute(0, 2, 3, 1).float().cpu().numpy()
+
+
+def method(name: str, meta: dict, values: dict | None = None, preset: str | None = None) -> Method:
+    """The baseline `name` for data set `meta`, from its defaults, a named preset and values;
+    refuses a method of another effect or one that reads buffers the data set does not store."""
+    spec = get_baseline(name)
+    effect = meta["effect"]
+    if spec.effect not in (effect, "*"):
+        raise ValueError(
+            f"baseline {name!r} is for effect {spec.effect!r}, this data set is {effect!r}"
+        )
+    settings = {}
+    if preset is not None:
+        if preset not in spec.presets:
+            known = ", ".join(spec.presets) or "none"
+            raise ValueError(f"baseline {name!r} has no preset {preset!r}; known: {known}")
+        settings.update(spec.presets[preset])
+    settings.update(values or {})
+    if name == "trivial":
+        settings.setdefault("channels", REFERENCES[next(iter(meta["reference"]))].channels)
+    missing = [n for n in spec.reads if n not in meta["attributes"] and name != "trivial"]
+    if missing:
+        raise ValueError(
+            f"baseline {name!r} reads {', '.join(missing)}, which '{effect}' data lacks"
+        )
+    return Method(spec, make_params(spec, settings))
+
+
+def _chunks(items: Iterable, n: int) -> Iterator[list]:
+    chunk = []
+    for item in items:
+        chunk.append(item)
+        if len(chunk) == n:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
+def _with_mean(methods: list[Method], ds: ShardDataset, layout_has_l: bool) -> list[Method]:
+    """The trivial baseline's constant is the mean of the split's references (one more pass)."""
+    if layout_has_l or not any(m.name == "trivial" for m in methods):
+        return methods
+    mean = float(np.mean([ref.mean() for _, _, ref, _ in ds.samples()]))
+    return [
+        Method(m.spec, dataclasses.replace(m.params, value=mean)) if m.name == "trivial" else m
+        for m in methods
+    ]
+
+
+def _summary(entries: list[dict]) -> dict:
+    out = {"samples": len(entries)}
+    for k in entries[0]:
+        v = float(np.mean([e[k] for e in entries]))
+        out[k] = v
+        out[k.replace("ssim", "dssim")] = (1 - v) / 2
+    return out
+
+
+def score(
+    ds: Path,
+    split: str,
+    methods: list[Method],
+    model=None,
+    layout: Layout | None = None,
+    sheet: int = 4,
+    device: str = "cpu",
+    images_out: Path | None = None,
+) -> tuple[dict, list]:
+    """Per-scene and overall SSIM / DSSIM of the network (key 'ssim') and of each method
+    ('<name>_ssim') on a split, streamed; the contact-sheet rows; optionally every image."""
+    meta = manifest.read(ds)
     data = ShardDataset(ds, split, loop=False, shuffle=0)
-    mean = 0.0
-    if with_baseline and "L" not in layout.inputs:  # the constant baseline needs one more pass
-        mean = float(np.mean([ref.mean() for _, _, ref, _ in data.samples()]))
+    effect_params = meta["config"]["params"]
+    ref_buffer = REFERENCES[next(iter(meta["reference"]))]
+    methods = _with_mean(methods, data, "L" in data.layout.inputs)
+    dev = pick_device(device)
+    if model is not None:
+        model = model.to(dev)
     per_scene: dict[str, list] = {}
     rows = []
-    for key, arrays, ref, meta in data.samples():  # streamed: one sample in memory at a time
-        pred = predict(model, layout, arrays, ref)
-        entry = {"ssim": image_ssim(pred, ref)}
-        if with_baseline:
-            entry["baseline_ssim"] = image_ssim(baseline(layout, arrays, ref, mean), ref)
-        per_scene.setdefault(meta["scene"], []).append(entry)
-        if len(rows) < sheet:
-            shown = "L" if "L" in arrays else layout.inputs[0]
-            rows.append(
-                (
-                    key,
-                    {
-                        shown: arrays[shown],
-                        "mask": arrays["mask"],
-                        f"network:{layout.reference}": pred,
-                        layout.reference: ref,
-                    },
+    for chunk in _chunks(data.samples(), BATCH):
+        shaded = {
+            m.name: m.shade([(a, j) for _, a, _, j in chunk], effect_params, dev) for m in methods
+        }
+        for i, (key, arrays, ref, info) in enumerate(chunk):
+            images = {}
+            if model is not None:
+                images[f"network:{ref_buffer.name}"] = predict(model, layout, arrays, ref)
+            images.update({f"{m}:{ref_buffer.name}": out[i] for m, out in shaded.items()})
+            entry = {
+                ("ssim" if label.startswith("network:") else f"{label.split(':')[0]}_ssim"): (
+                    image_ssim(img, ref)
                 )
-            )
-
-    def summary(entries):
-        out = {"samples": len(entries)}
-        for k in entries[0]:
-            v = float(np.mean([e[k] for e in entries]))
-            out[k] = v
-            out[k.replace("ssim", "dssim")] = (1 - v) / 2
-        return out
-
+                for label, img in images.items()
+            }
+            per_scene.setdefault(info["scene"], []).append(entry)
+            if images_out is not None:
+                _write_images(images_out, key, images, ref_buffer)
+            if len(rows) < sheet:
+                shown = "L" if "L" in arrays else data.layout.inputs[0]
+                row = {shown: arrays[shown], "mask": arrays["mask"], **images}
+                rows.append((key, {**row, ref_buffer.name: ref}))
+    if not per_scene:
+        raise ValueError(f"'{ds}' has no {split} samples")
     table = {
         "split": split,
-        "scenes": {s: summary(e) for s, e in sorted(per_scene.items())},
-        "overall": summary([e for es in per_scene.values() for e in es]),
+        "scenes": {s: _summary(e) for s, e in sorted(per_scene.items())},
+        "overall": _summary([e for es in per_scene.values() for e in es]),
+        "methods": {m.name: dataclasses.asdict(m.params) for m in methods},
     }
+    return table, rows
+
+
+def _write_images(out: Path, key: str, images: dict, ref_buffer) -> None:
+    from dsgen.storage import exr
+
+    out.mkdir(parents=True, exist_ok=True)
+    for label, img in images.items():
+        name = label.split(":")[0]
+        (out / f"{key}.{name}.exr").write_bytes(exr.encode([ref_buffer], {ref_buffer.name: img}))
+
+
+def same_time_budgets(
+    model, layout: Layout, methods: list[Method], ds: Path, split: str, device: str
+) -> dict:
+    """The network's time for a 768 x 512 frame on `device`, and each method's setting from its
+    ladder whose time is closest to it without going over (its params replace the method's)."""
+    dev = pick_device(device)
+    meta = manifest.read(ds)
+    data = ShardDataset(ds, split, loop=False, shuffle=0)
+    _, arrays, _, info = next(iter(data.samples()))
+    frame = timing.resize_frame(Frame.of([(arrays, info)], meta["config"]["params"], dev))
+    net_ms = timing.network_ms(model, layout.in_channels, layout.mono, dev)
+    chosen = {
+        m.name: timing.same_time(m.spec, m.params, frame, net_ms)
+        for m in methods
+        if m.name != "trivial"
+    }
+    return {
+        "device": device_name(dev),
+        "frame": [timing.WIDTH, timing.HEIGHT],
+        "network_ms": net_ms,
+        "methods": chosen,
+    }
+
+
+def device_name(dev: torch.device) -> str:
+    """The device in words, for reports: the GPU's name, or the CPU model and thread count."""
+    if dev.type == "cuda":
+        return torch.cuda.get_device_name(dev)
+    import platform
+
+    model = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [
+            ln.split(":", 1)[1] for ln in cpuinfo.read_text().splitlines() if "model name" in ln
+        ]
+        model = names[0].strip() if names else model
+    return f"{model}, {torch.get_num_threads()} threads"
+
+
+def evaluate(
+    run: Path,
+    ds: Path,
+    split: str = "test",
+    baselines: list[Method] | None = None,
+    same_time: bool = False,
+    sheet: int = 4,
+    device: str = "cpu",
+) -> dict:
+    """The network and baselines on a split; writes eval-<split>.json and .png in the run.
+    With `same_time`, each baseline first gets the ladder setting of the network's run time."""
+    model, layout, cfg = load_model(run)
+    methods = list(baselines or [])
+    budgets = None
+    if same_time:
+        budgets = same_time_budgets(model, layout, methods, ds, split, device)
+        methods = [
+            Method(m.spec, m.spec.params(**budgets["methods"][m.name]["params"]))
+            if m.name in budgets["methods"]
+            else m
+            for m in methods
+        ]
+    table, rows = score(ds, split, methods, model, layout, sheet, device)
+    table["run"] = {"steps": cfg.steps, "data": cfg.data}
+    if budgets:
+        table["same_time"] = budgets
     run = Path(run)
     (run / f"eval-{split}.json").write_text(json.dumps(table, indent=2))
     if rows:
         contact_sheet(rows).save(run / f"eval-{split}.png")
+    return table
+
+
+def score_baseline(
+    ds: Path, split: str, m: Method, out: Path | None = None, device: str = "cpu"
+) -> dict:
+    """One classic shader on a split: the table as `evaluate` writes it; with `out`, its images
+    as <key>.<method>.exr and a contact sheet <method>-<split>.png."""
+    table, rows = score(ds, split, [m], device=device, images_out=out)
+    if out is not None:
+        (Path(out) / f"{m.name}-{split}.json").write_text(json.dumps(table, indent=2))
+        contact_sheet(rows).save(Path(out) / f"{m.name}-{split}.png")
     return table
 
 

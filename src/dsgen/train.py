@@ -138,13 +138,17 @@ class Log:
             self.tb.close()
 
 
-def save_checkpoint(run: Path, model, optimiser, step: int, cfg: TrainConfig) -> None:
+def save_checkpoint(
+    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float = 0.0
+) -> None:
+    """The run's state after `step` steps and `train_s` seconds of training (over resumes)."""
     tmp = run / "checkpoint.pt.tmp"
     torch.save(
         {
             "model": model.state_dict(),
             "optimiser": optimiser.state_dict(),
             "step": step,
+            "train_s": train_s,
             "config": dataclasses.asdict(cfg),
         },
         tmp,
@@ -217,12 +221,12 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     model, layout = build(cfg)
     model.to(device)
     optimiser = _optimiser(cfg, model.parameters())
-    step = 0
+    step, before_s = 0, 0.0
     if resume and (run / "checkpoint.pt").exists():
         state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimiser"])
-        step = state["step"]
+        step, before_s = state["step"], state.get("train_s", 0.0)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model)
@@ -259,7 +263,14 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             step, seen = step + 1, seen + len(x)
             rate = seen / (time.perf_counter() - t0)
             progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
-            last = {"step": step, "split": "train", "loss": loss.item(), "samples_per_s": rate}
+            elapsed = before_s + time.perf_counter() - t0
+            last = {
+                "step": step,
+                "split": "train",
+                "loss": loss.item(),
+                "samples_per_s": rate,
+                "train_s": elapsed,
+            }
             if rank > 0:
                 continue
             if step % 10 == 0 or step == cfg.steps:
@@ -269,7 +280,7 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
                     {"step": step, "split": "val", **validate(model, val_ds, cfg, loss_fn, device)}
                 )
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                save_checkpoint(run, model, optimiser, step, cfg)
+                save_checkpoint(run, model, optimiser, step, cfg, elapsed)
     if log:
         log.close()
     if world > 1:

@@ -110,18 +110,21 @@ class EffectSpec:
 
 
 def make_params(spec: EffectSpec, values: dict) -> Any:
-    """The effect's params dataclass from strings or JSON values, each coerced to its field type."""
+    """The params dataclass of an effect or baseline from strings or JSON values, each coerced to
+    its field type."""
     fields = {f.name: f for f in dataclasses.fields(spec.params)}
     kwargs = {}
     for name, value in values.items():
         if name not in fields:
             raise ValueError(
-                f"effect {spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}"
+                f"{spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}"
             )
         kind = fields[name].type
         try:
             if kind in ("Range", Range):
                 kwargs[name] = Range.parse(value)
+            elif kind in ("bool", bool):
+                kwargs[name] = _boolean(value)
             elif kind in ("float", float):
                 kwargs[name] = float(value)
             elif kind in ("int", int):
@@ -131,6 +134,15 @@ def make_params(spec: EffectSpec, values: dict) -> Any:
         except ValueError as e:
             raise ValueError(f"{spec.name} parameter {name}: {e}") from None
     return spec.params(**kwargs)
+
+
+def _boolean(value) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text not in ("true", "false", "1", "0", "yes", "no"):
+        raise ValueError(f"expected true or false, got {value!r}")
+    return text in ("true", "1", "yes")
 
 
 def params_to_json(params: Any) -> dict:

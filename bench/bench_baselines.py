@@ -1,0 +1,71 @@
+"""Classic screen-space shaders against the Deep Shaders, side by side in one run: each method's
+time for one 768 x 512 frame (Table 1's size) at its default, its presets and the dearest rung
+of its same-time ladder, next to the effect's network (mono: three channels as a batch of 3),
+on the CPU and, where present, on CUDA. Frames are rendered scenes resampled to 768 x 512."""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import torch
+from bench_ao import header
+
+from dsgen import backend, timing
+from dsgen.baselines import Frame, for_effect
+from dsgen.effects import EFFECTS
+from dsgen.evaluate import device_name
+from dsgen.loader import Layout, ShardDataset
+from dsgen.model import DeepShader
+from dsgen.plan import RenderConfig
+from dsgen.storage import manifest
+
+SCENE = "office"
+"""A test scene: every method sees real geometry and materials."""
+
+
+def frame_of(ds: Path, device: torch.device) -> Frame:
+    _, arrays, _, info = next(iter(ShardDataset(ds, "test", loop=False, shuffle=0).samples()))
+    frame = Frame.of([(arrays, info)], manifest.read(ds)["config"]["params"], device)
+    return timing.resize_frame(frame)
+
+
+def main() -> None:
+    from dsgen.render.run import render_dataset
+
+    backend.variant()
+    header("dsgen baselines benchmark: ms per 768 x 512 frame")
+    devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        for effect, spec in EFFECTS.items():
+            methods = [m for m in for_effect(effect) if m.name != "trivial"]
+            if not methods:
+                continue
+            cfg = RenderConfig(
+                effect=effect, scenes=(SCENE,), test_views=1, res=256, test_spp=16, shard_size=1
+            )
+            render_dataset(cfg, Path(tmp) / effect, show_progress=False)
+            io = Layout.of(spec)
+            net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
+            for device in devices:
+                frame = frame_of(Path(tmp) / effect, device)
+                net_ms = timing.network_ms(net, io.in_channels, io.mono, device)
+                print(f"\n## {effect} on {device_name(device)}: network {net_ms:.1f} ms")
+                for m in methods:
+                    settings = {"default": {}, **m.presets}
+                    if m.ladder:
+                        settings["ladder top"] = m.ladder[-1]
+                        settings["ladder bottom"] = m.ladder[0]
+                    for label, values in settings.items():
+                        p = dataclasses.replace(m.params(), **values)
+                        ms = timing.baseline_ms(m, p, frame)
+                        knobs = " ".join(f"{k}={v}" for k, v in values.items()) or "-"
+                        print(
+                            f"  {m.name:<16} {label:<13} {ms:9.1f} ms  {ms / net_ms:6.2f} x "
+                            f"network   {knobs}"
+                        )
+
+
+if __name__ == "__main__":
+    main()

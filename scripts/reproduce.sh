@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Reproduce one Table 1 row: render, train, evaluate against the same-time classic shaders, report.
+# Usage: scripts/reproduce.sh EFFECT PROFILE
+#   quick: minutes on 2 cores, to try the whole job (its networks are far from trained)
+#   cpu:   at most about two hours on 2 cores
+#   paper: the paper's sizes, for a GPU or a cluster
+# Every step resumes: rerun the same command after an interruption.
+set -euo pipefail
+effect=${1:?usage: reproduce.sh EFFECT quick|cpu|paper}
+profile=${2:-cpu}
+dsgen=${DSGEN:-.venv/bin/dsgen}
+data=${DATA:-data/reproduce/$profile/$effect}
+run=${RUN:-data/reproduce/$profile/runs/$effect}
+
+case "$profile" in
+quick)  # 10 train scenes x 8 views at 128 px, 300 steps
+    render=(--views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 --shard-size 4)
+    train=(--steps 300 --batch-size 8 --augment online)
+    ;;
+cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; online augmentation
+    render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 512)
+    train=(--steps 3000 --batch-size 8 --augment online)
+    ;;
+paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
+    render=(--views 1000 --test-views 250)
+    train=(--steps 100000 --batch-size 8 --augment online)
+    ;;
+*)
+    echo "reproduce: unknown profile '$profile'; expected quick, cpu or paper" >&2
+    exit 2
+    ;;
+esac
+
+"$dsgen" render --effect "$effect" "${render[@]}" --out "$data"
+"$dsgen" train "$data" --out "$run" "${train[@]}" --resume
+"$dsgen" evaluate "$run" "$data" --split test --baseline all --same-time --device auto
+"$dsgen" report "$run"

@@ -1,0 +1,36 @@
+"""The trivial baseline: the input's own shading (L) where the effect reads it, else a constant
+image (by default the mean of the split's references, filled in by the scorer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from dsgen.baselines.base import BaselineSpec, Frame
+
+
+@dataclass(frozen=True)
+class TrivialParams:
+    value: float = 0.0
+    """The constant image's value where the effect has no L input."""
+    channels: int = 1
+    """Channels of the constant image (the reference's)."""
+
+
+def shade(frame: Frame, p: TrivialParams) -> torch.Tensor:
+    if "L" in frame.buffers:
+        return frame["L"][:, : p.channels].clone()
+    b, h, w = frame.shape
+    return torch.full((b, p.channels, h, w), p.value, device=frame.device)
+
+
+SPEC = BaselineSpec(
+    name="trivial",
+    effect="*",
+    citation="-",
+    description="the input's own direct light L, or a constant image (the references' mean)",
+    params=TrivialParams,
+    shade=shade,
+    reads=("L",),
+)

@@ -1,0 +1,97 @@
+"""The Table 1 report: one row per trained run, shaped like the paper's table, from the run's
+config, checkpoint and `eval-test.json` (written by `dsgen evaluate --same-time`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+
+from dsgen.effects import get_effect
+from dsgen.model import parameter_count
+from dsgen.storage import manifest
+from dsgen.train import load_model
+
+PAPER = {
+    "ao": (0.805, 9.0),
+    "gi": (0.798, 28.0),
+    "dof": (0.959, 27.0),
+    "mb": (0.937, 26.0),
+    "sss": (0.905, 27.0),
+    "aa": (0.982, 1.8),
+    "multi": (0.933, 26.0),
+    "ibl": (0.973, 21.0),
+    "do": (0.589, 26.0),
+    "rs": (0.622, 80.0),
+}
+"""Table 1 of the paper: test SSIM and ms at 768 x 512 (OpenGL, a 2016 GPU)."""
+
+
+def row(run: Path, split: str = "test") -> dict:
+    """One run's Table 1 row; needs eval-<split>.json in the run folder."""
+    run = Path(run)
+    path = run / f"eval-{split}.json"
+    if not path.is_file():
+        raise ValueError(f"'{run}' has no {path.name}; run 'dsgen evaluate {run} DATA' first")
+    table = json.loads(path.read_text())
+    model, layout, cfg = load_model(run)
+    state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=True)
+    meta = manifest.read(Path(cfg.data))
+    spec = get_effect(meta["effect"])
+    overall = table["overall"]
+    scores = {k[: -len("_ssim")]: v for k, v in overall.items() if k.endswith("_ssim")}
+    classic = {k: v for k, v in scores.items() if k != "trivial"}
+    best = max(classic, key=classic.get) if classic else None
+    timed = table.get("same_time", {})
+    paper_ssim, paper_ms = PAPER.get(spec.name, (None, None))
+    return {
+        "effect": spec.name,
+        "inputs": ", ".join(spec.inputs),
+        "mono": layout.mono,
+        "u0": cfg.u0,
+        "levels": cfg.levels,
+        "kernel": cfg.kernel,
+        "params": parameter_count(model),
+        "ssim": overall.get("ssim"),
+        "baseline": best,
+        "baseline_ssim": classic.get(best),
+        "trivial_ssim": scores.get("trivial"),
+        "network_ms": timed.get("network_ms"),
+        "baseline_ms": timed.get("methods", {}).get(best, {}).get("ms"),
+        "same_time": bool(timed) and timed.get("methods", {}).get(best, {}).get("within_budget"),
+        "device": timed.get("device"),
+        "steps": state["step"],
+        "train_s": state.get("train_s"),
+        "samples": meta["samples"],
+        "test_samples": overall["samples"],
+        "paper_ssim": paper_ssim,
+        "paper_ms": paper_ms,
+    }
+
+
+def _f(v, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def markdown(rows: list[dict]) -> str:
+    """The rows as a Markdown table, the paper's SSIM and ms beside ours."""
+    head = (
+        "| effect | inputs | mono | u0 | levels | kernel | params | SSIM | best same-time baseline "
+        "| its SSIM | trivial SSIM | network ms | baseline ms | device | steps | train min "
+        "| train / test samples | paper SSIM | paper ms |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        over = "" if r["same_time"] or r["baseline_ms"] is None else " (over)"
+        lines.append(
+            f"| {r['effect']} | {r['inputs']} | {'yes' if r['mono'] else 'no'} | {r['u0']} "
+            f"| {r['levels']} | {r['kernel']} | {r['params']:,} | {_f(r['ssim'], '.3f')} "
+            f"| {r['baseline'] or '-'} | {_f(r['baseline_ssim'], '.3f')} "
+            f"| {_f(r['trivial_ssim'], '.3f')} | {_f(r['network_ms'], '.1f')} "
+            f"| {_f(r['baseline_ms'], '.1f')}{over} | {r['device'] or '-'} | {r['steps']} "
+            f"| {_f(r['train_s'] and r['train_s'] / 60, '.1f')} "
+            f"| {r['samples']['train']} / {r['test_samples']} | {_f(r['paper_ssim'], '.3f')} "
+            f"| {_f(r['paper_ms'], 'g')} |"
+        )
+    return "\n".join(lines)
