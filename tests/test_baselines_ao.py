@@ -64,6 +64,14 @@ def shade(spec, frame: Frame, **overrides) -> torch.Tensor:
         return spec.shade(frame, spec.params(**overrides))
 
 
+def inner(pixels: torch.Tensor, spec) -> torch.Tensor:
+    """(H, W) bool: the pixels whose whole footprint under the method's default denoise, a
+    (2 blur + 1)^2 square, lies in `pixels` (H, W): what the blur cannot bring occlusion to."""
+    r = spec.params().blur
+    grown = torch.nn.functional.max_pool2d((~pixels)[None].float(), 2 * r + 1, 1, r)[0]
+    return pixels & (grown == 0)
+
+
 # --- exact cases ----------------------------------------------------------------------------
 
 
@@ -130,29 +138,30 @@ def test_hbao_is_uniform_horizon_ao_lightened_by_its_attenuation():
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
 def test_occlusion_fades_away_from_the_wall(spec):
-    """Darkest in the corner, lighter further out, 1 beyond the radius."""
+    """Darkest in the corner, lighter further out, 1 beyond the radius (and the blur's)."""
     frame = floor_and_wall(1.6)
     pick, dist = floor_pixels(frame, 1.6)
     ao = shade(spec, frame)[0, 0]
     near = ao[pick & (dist < 0.3)].mean()
     mid = ao[pick & (dist > 0.5) & (dist < 0.9)].mean()
     assert near < mid - 0.03 < 0.97, (near, mid)
-    assert torch.all(ao[pick & (dist > 1.05)] > 1 - 1e-5)  # float rounding only
+    assert torch.all(ao[inner(pick & (dist > 1.05), spec)] > 1 - 1e-5)  # float rounding only
 
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
 def test_no_occlusion_beyond_the_radius(spec):
     """With a radius shorter than any distance between the planes' visible points and the other
-    plane, nothing occludes; with the default radius the same view is occluded."""
+    plane, nothing occludes, nor does the blur bring occlusion there from further than its
+    radius; with the default radius the same view is occluded."""
     frame = floor_and_wall(1.6)
     floor = world(frame, "Ns", False)[1] > 0.9
     P = world(frame, "Ps", True)
     gap = torch.where(floor, 1.6 - P[0], P[1])  # floor: to the wall; wall: to the floor
-    far = frame.mask[0, 0] & (gap > 0.3)
+    far = inner(frame.mask[0, 0] & (gap > 0.3), spec)
     frame.effect_params["radius"] = 0.3
     assert torch.all(shade(spec, frame)[0, 0][far] > 1 - 1e-5)
     frame.effect_params["radius"] = 1.0
-    assert shade(spec, frame)[0, 0][far].min() < 0.9
+    assert shade(spec, frame)[0, 0][far].min() < 0.95
 
 
 # --- invariants -----------------------------------------------------------------------------
@@ -221,7 +230,8 @@ def test_presets_and_ladder_are_valid_settings(spec):
 @pytest.mark.skipif(not (DATA / "dataset.json").exists(), reason="data/bl/ao not rendered")
 def test_rendered_scenes_beat_constant_and_gtao_leads():
     """Mean SSIM on the test scenes: every method above the constant image at the references'
-    mean, GTAO above the others (measured: gtao .77, hbao .74, ssao .65, constant .52)."""
+    mean, GTAO above the others (measured, each with its default blur: gtao .78, hbao .74, ssao
+    .67, constant .52)."""
     from dsgen.evaluate import image_ssim
     from dsgen.loader import ShardDataset
     from dsgen.storage import manifest

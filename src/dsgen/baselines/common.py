@@ -66,3 +66,62 @@ def camera_to_world(v: torch.Tensor, to_world: torch.Tensor) -> torch.Tensor:
 def golden_angle(i: int) -> float:
     """The i-th angle of the golden-angle sequence, radians: well spread for any count."""
     return (i * math.pi * (3 - math.sqrt(5))) % (2 * math.pi)
+
+
+def depth_aware_blur(
+    ao: torch.Tensor,
+    Ps: torch.Tensor,
+    Ns: torch.Tensor | None,
+    mask: torch.Tensor,
+    radius: int,
+    depth_tolerance: float = 0.01,
+    normal_power: float = 8.0,
+) -> torch.Tensor:
+    """(B, C, H, W) ao denoised by a separable cross-bilateral blur (horizontal, then vertical),
+    the pass a real-time AO shader runs over its noisy per-pixel-rotated estimate. Ps (B, 3, H, W)
+    camera-space positions, Ns (B, 3, H, W) unit normals or None, mask (B, 1, H, W) bool.
+
+    A tap at offset k weighs exp(-k^2 / 2 sigma^2), sigma = (radius + 1) / 2, times a Gaussian in
+    its point's distance from the centre's tangent plane (without Ns: its depth difference) over
+    depth_tolerance times the centre's depth, times max(Ns.Nq, 0)^normal_power. The tangent plane
+    keeps a slanted plane's taps at full weight, where a plain depth difference would grow along
+    it; the normal term keeps the two faces of a crease apart. Taps on background or outside the
+    image weigh 0. The result is the centre plus the weighted mean of the taps' differences from
+    it, so that a constant image stays exactly constant; pixels off the mask are unchanged."""
+    if radius < 0 or not depth_tolerance > 0 or normal_power < 0:
+        raise ValueError(
+            f"blur: radius and normal_power must be >= 0 and depth_tolerance > 0, "
+            f"got {radius}, {normal_power}, {depth_tolerance}"
+        )
+    if radius == 0:
+        return ao
+    c = ao.shape[1]
+    two_sigma2 = 2 * ((radius + 1) / 2) ** 2
+    crease = Ns is not None and normal_power > 0
+    if Ns is None:  # the plane of constant depth
+        Ns = torch.zeros_like(Ps)
+        Ns[:, 2] = 1
+    # tap Q's scaled distance from the centre's plane: Q . plane - offset
+    plane = Ns / (depth_tolerance * Ps[:, 2:3].clamp_min(1e-6))  # (B, 3, H, W)
+    offset = (plane * Ps).sum(1, keepdim=True)  # (B, 1, H, W)
+    geometry = [Ps, mask.to(ao.dtype)] + ([Ns] if crease else [])
+    out = ao
+    for dim in (-1, -2):
+        n = ao.shape[dim]
+        pad = (radius, radius, 0, 0) if dim == -1 else (0, 0, radius, radius)
+        # zero padding: a tap beyond the border reads mask 0 and so weighs nothing
+        G = F.pad(torch.cat([out, *geometry], 1), pad)  # (B, C + 4 [+ 3], H', W')
+        acc = torch.zeros_like(out)
+        total = torch.ones_like(offset)  # the centre's own weight
+        for k in range(-radius, radius + 1):
+            if k == 0:
+                continue
+            T = G.narrow(dim, radius + k, n)
+            gap = (plane * T[:, c : c + 3]).sum(1, keepdim=True) - offset
+            w = T[:, c + 3 : c + 4] * torch.exp(-(k * k) / two_sigma2 - gap * gap)
+            if crease:
+                w = w * (Ns * T[:, c + 4 :]).sum(1, keepdim=True).clamp_min(0) ** normal_power
+            acc += w * (T[:, :c] - out)
+            total += w
+        out = torch.where(mask, out + acc / total, out)
+    return out

@@ -10,7 +10,10 @@ reference: horizons are measured as elevations over the tangent plane rather tha
 (a sample snapped to a pixel centre lies off the slice plane, and its angle to V would rise
 above a flat tangent), and the occluded share is divided by the same integrals over the
 unoccluded slices (a ratio estimator, equal to the paper's mean as slices grow) rather than by
-their expected value."""
+their expected value.
+
+As XeGTAO ships it, the estimate, noisy where few slices are rotated per pixel, is then denoised
+by a depth-aware spatial blur (`blur`; a single frame has no temporal accumulation)."""
 
 from __future__ import annotations
 
@@ -35,6 +38,10 @@ class GTAOParams:
     like the reference's ray length); a faded sample's horizon moves towards the tangent plane."""
     power: float = 2.0
     """Sample spacing along a slice: offset ~ radius * t^power, denser near the pixel."""
+    blur: int = 2
+    """Radius in pixels of the depth-aware denoise run over the noisy estimate, as the shader
+    ships it (XeGTAO's edge-aware spatial pass; a single frame has no temporal one); 0: the raw
+    per-pixel-rotated estimate."""
 
     def __post_init__(self):
         if self.slices < 1 or self.steps < 1:
@@ -45,6 +52,8 @@ class GTAOParams:
             raise ValueError(f"gtao: falloff must lie in [0, 1], got {self.falloff}")
         if not self.power > 0:
             raise ValueError(f"gtao: power must be > 0, got {self.power}")
+        if self.blur < 0:
+            raise ValueError(f"gtao: blur must be >= 0, got {self.blur}")
 
 
 def ao_params(frame: Frame) -> tuple[float, str]:
@@ -103,7 +112,7 @@ def arc(h: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
 def shade(frame: Frame, p: GTAOParams) -> torch.Tensor:
     """(B, 1, H, W) AO in [0, 1], 1 on background."""
     radius, weighting = ao_params(frame)
-    Ps, mask = frame["Ps"], frame.mask[:, 0]
+    Ps, mask = frame["Ps"], frame.mask  # (B, 1, H, W) bool
     b, h, w = frame.shape
     dev = frame.device
     N = normalize(frame["Ns"])
@@ -159,7 +168,8 @@ def shade(frame: Frame, p: GTAOParams) -> torch.Tensor:
             )
             total += 2
     ao = torch.where(total > 1e-6, 1 - occluded / total.clamp_min(1e-6), 1.0).clamp(0, 1)
-    return torch.where(mask, ao, torch.ones_like(ao))[:, None]
+    ao = common.depth_aware_blur(ao[:, None], Ps, N, mask, p.blur)
+    return torch.where(mask, ao, torch.ones_like(ao))
 
 
 SPEC = BaselineSpec(
@@ -171,7 +181,7 @@ SPEC = BaselineSpec(
     params=GTAOParams,
     shade=shade,
     reads=("Ns", "Ps", "mask"),
-    presets={"high": {"slices": 8, "steps": 16}},
+    presets={"high": {"slices": 8, "steps": 16}, "raw": {"blur": 0}},
     ladder=(
         {"slices": 1, "steps": 4},
         {"slices": 2, "steps": 4},

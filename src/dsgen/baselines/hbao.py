@@ -6,7 +6,8 @@ Elevations are eye-space: the angle above the image plane, towards the camera. T
 marching direction is the surface's own line in the plane that the screen ray back-projects to,
 so a flat neighbour rises exactly to it and an open plane gets no occlusion. The elevation
 integral is the solid-angle share of the hemisphere, i.e. uniformly weighted, whatever the
-reference's weighting (as in the paper's comparison).
+reference's weighting (as in the paper's comparison). As in the paper (and HBAO+), the result
+is then denoised by a depth-aware cross-bilateral blur (`blur`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ class HBAOParams:
     angle_bias: float = 0.1
     """Radians added to the tangent elevation: hides false occlusion from coarse geometry
     and quantised depth at the cost of some true occlusion."""
+    blur: int = 1
+    """Radius in pixels of the depth-aware denoise run over the noisy estimate, as the shader
+    ships it (HBAO's cross-bilateral blur); 0: the raw per-pixel-rotated estimate."""
 
     def __post_init__(self):
         if self.directions < 1 or self.steps < 1:
@@ -38,6 +42,8 @@ class HBAOParams:
             )
         if not 0 <= self.angle_bias < math.pi / 2:
             raise ValueError(f"hbao: angle_bias must lie in [0, pi/2), got {self.angle_bias}")
+        if self.blur < 0:
+            raise ValueError(f"hbao: blur must be >= 0, got {self.blur}")
 
 
 def elevation(v: torch.Tensor) -> torch.Tensor:
@@ -59,7 +65,7 @@ def tangent_elevation(Ps: torch.Tensor, N: torch.Tensor, D: torch.Tensor) -> tor
 def shade(frame: Frame, p: HBAOParams) -> torch.Tensor:
     """(B, 1, H, W) AO in [0, 1], 1 on background."""
     radius, _ = ao_params(frame)
-    Ps, mask = frame["Ps"], frame.mask[:, 0]
+    Ps, mask = frame["Ps"], frame.mask  # (B, 1, H, W) bool
     b, h, w = frame.shape
     dev = frame.device
     N = normalize(frame["Ns"])
@@ -94,7 +100,8 @@ def shade(frame: Frame, p: HBAOParams) -> torch.Tensor:
             horizon = torch.where(rise, e, horizon)
             sin_h = torch.where(rise, sin_e, sin_h)
     ao = (1 - occlusion / p.directions).clamp(0, 1)
-    return torch.where(mask, ao, torch.ones_like(ao))[:, None]
+    ao = common.depth_aware_blur(ao[:, None], Ps, N, mask, p.blur)
+    return torch.where(mask, ao, torch.ones_like(ao))
 
 
 SPEC = BaselineSpec(
@@ -105,7 +112,7 @@ SPEC = BaselineSpec(
     params=HBAOParams,
     shade=shade,
     reads=("Ns", "Ps", "mask"),
-    presets={"paper": {"directions": 16, "steps": 24}},
+    presets={"paper": {"directions": 16, "steps": 24}, "raw": {"blur": 0}},
     ladder=(
         {"directions": 4, "steps": 4},
         {"directions": 4, "steps": 8},

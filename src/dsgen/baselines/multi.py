@@ -21,6 +21,10 @@ class MultiDoFAOParams:
     """AO: GTAO slice directions per pixel."""
     steps: int = gtao.GTAOParams.steps
     """AO: depth-buffer samples per side of each slice."""
+    ao_blur: int = 1
+    """AO: radius in pixels of GTAO's depth-aware denoise (0: the raw estimate); narrower than
+    GTAO's own default, as the lens blur hides most of the noise (data/bl/multi, 128 px: equal
+    SSIM for 0, 1 and 2) and a wider one spreads occlusion past the effect radius."""
     max_radius: float = dof.GatherDoFParams.max_radius
     """Depth of field: largest CoC radius in pixels; larger ones are clamped to it."""
     depth_tolerance: float = dof.GatherDoFParams.depth_tolerance
@@ -35,7 +39,7 @@ class MultiDoFAOParams:
         )
 
     def ao(self) -> gtao.GTAOParams:
-        return gtao.GTAOParams(slices=self.slices, steps=self.steps)
+        return gtao.GTAOParams(slices=self.slices, steps=self.steps, blur=self.ao_blur)
 
 
 def ambient(frame: Frame) -> torch.Tensor:
@@ -67,6 +71,7 @@ SPEC = BaselineSpec(
     reads=("Ns", "Ps", "DfocalB", "Ds", "L", "Rdiff", "mask"),
     presets={"high": {"taps": 64, "slices": 8, "steps": 16}},
     ladder=(
+        {"taps": 4, "slices": 1, "steps": 2},
         {"taps": 8, "slices": 1, "steps": 4},
         {"taps": 12, "slices": 2, "steps": 4},
         {"taps": 16, "slices": 2, "steps": 8},

@@ -3,7 +3,8 @@ popularised): kernel points in the normal's hemisphere, scaled by the effect rad
 per pixel; a point is occluded when the depth buffer at its pixel lies in front of it, weighted
 by a range check that fades occluders far in depth from the shaded point. The depth compared is
 by default that pixel's surface at the point's own sub-pixel position (its tangent plane), so
-that flat surfaces seen at grazing angles do not occlude themselves."""
+that flat surfaces seen at grazing angles do not occlude themselves. As shipped, the noise of
+the per-pixel rotation is then blurred away, here by a depth-aware blur (`blur`)."""
 
 from __future__ import annotations
 
@@ -30,6 +31,9 @@ class SSAOParams:
     min_scale: float = 0.1
     """Shortest kernel point, as a share of the radius; lengths grow quadratically to 1 so
     that points cluster near the shaded point."""
+    blur: int = 2
+    """Radius in pixels of the depth-aware denoise run over the noisy estimate, as the shader
+    ships it (the blur over SSAO's noise tile); 0: the raw per-pixel-rotated estimate."""
 
     def __post_init__(self):
         if self.samples < 1:
@@ -39,6 +43,8 @@ class SSAOParams:
                 f"ssao: bias must lie in [0, 1) and min_scale in (0, 1], "
                 f"got {self.bias}, {self.min_scale}"
             )
+        if self.blur < 0:
+            raise ValueError(f"ssao: blur must be >= 0, got {self.blur}")
 
 
 def radical_inverse(i: int) -> float:
@@ -82,7 +88,7 @@ def frame_about(N: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 def shade(frame: Frame, p: SSAOParams) -> torch.Tensor:
     """(B, 1, H, W) AO in [0, 1], 1 on background."""
     radius, weighting = ao_params(frame)
-    Ps, mask = frame["Ps"], frame.mask[:, 0]
+    Ps, mask = frame["Ps"], frame.mask  # (B, 1, H, W) bool
     b, h, w = frame.shape
     dev = frame.device
     N = normalize(frame["Ns"])
@@ -111,7 +117,8 @@ def shade(frame: Frame, p: SSAOParams) -> torch.Tensor:
         x = (radius / (Ps[:, 2] - Q[:, 2]).abs().clamp_min(1e-6)).clamp(0, 1)
         occlusion += (valid & in_front) * x * x * (3 - 2 * x)
     ao = 1 - occlusion / p.samples
-    return torch.where(mask, ao, torch.ones_like(ao))[:, None]
+    ao = common.depth_aware_blur(ao[:, None], Ps, N, mask, p.blur)
+    return torch.where(mask, ao, torch.ones_like(ao))
 
 
 SPEC = BaselineSpec(
@@ -123,6 +130,6 @@ SPEC = BaselineSpec(
     params=SSAOParams,
     shade=shade,
     reads=("Ns", "Ps", "mask"),
-    presets={"learnopengl": {"samples": 64}},
+    presets={"learnopengl": {"samples": 64}, "raw": {"blur": 0}},
     ladder=tuple({"samples": n} for n in (4, 8, 12, 16, 24, 32, 48, 64)),
 )

@@ -128,6 +128,8 @@ SPEC = BaselineSpec(
     reads=("Ps", "Ns", "mask"),
     presets={"paper": {"samples": 100}},
     ladder=(
+        {"samples": 1},
+        {"samples": 2},
         {"samples": 4},
         {"samples": 8},
         {"samples": 16},

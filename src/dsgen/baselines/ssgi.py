@@ -91,6 +91,8 @@ SPEC = BaselineSpec(
     reads=("Ps", "Ns", "Ldiff", "mask"),
     presets={"paper": {"directions": 12, "steps": 12}},
     ladder=(
+        {"directions": 2, "steps": 2},
+        {"directions": 2, "steps": 4},
         {"directions": 4, "steps": 4},
         {"directions": 6, "steps": 6},
         {"directions": 8, "steps": 8},
