@@ -116,9 +116,7 @@ def make_params(spec: EffectSpec, values: dict) -> Any:
     kwargs = {}
     for name, value in values.items():
         if name not in fields:
-            raise ValueError(
-                f"{spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}"
-            )
+            raise ValueError(f"{spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}")
         kind = fields[name].type
         try:
             if kind in ("Range", Range):
