@@ -160,3 +160,97 @@ def test_evaluate_shade_and_export(datasets, tmp_path):
     (onnx_out,) = session.run(None, {"attributes": x.numpy()})
     with torch.no_grad():
         np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-4, atol=1e-5)
+
+
+def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, tmp_path):
+    import onnxruntime
+
+    from dsgen.evaluate import export_onnx
+    from dsgen.loader import input_statistics
+
+    ds = datasets["ao"]
+    shift, scale = input_statistics(ds)
+    # by hand: mean and deviation of each input channel over the train split's surface pixels
+    data = ShardDataset(ds, "train", loop=False, shuffle=0)
+    xs = [
+        x[:, torch.from_numpy(a["mask"][..., 0] > 0)]
+        for _, a, r, _ in data.samples()
+        for x, _ in data.layout.examples(a, r)
+    ]
+    pixels = torch.cat(xs, 1).double()
+    torch.testing.assert_close(shift, pixels.mean(1).float(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(scale, pixels.std(1, correction=0).float(), rtol=1e-4, atol=1e-6)
+    assert shift[5] > 0 and bool((scale[:3] <= 1).all())  # depth in front; unit normals
+
+    cfg = TrainConfig(
+        data=str(ds), out=str(tmp_path / "n"), steps=2, batch_size=2, normalise="stats"
+    )
+    train(cfg, show_progress=False)
+    model, layout, _ = load_model(tmp_path / "n")
+    torch.testing.assert_close(model.in_shift, shift)
+    torch.testing.assert_close(model.in_scale, scale)
+    x = torch.randn(1, layout.in_channels, 32, 32) * 3
+    with torch.no_grad():
+        raw = model(x)
+        model.in_shift.zero_(), model.in_scale.fill_(1.0)
+        assert not torch.allclose(raw, model(x))  # the conditioning is part of the forward pass
+    path = export_onnx(tmp_path / "n", tmp_path / "n.onnx")
+    model, _, _ = load_model(tmp_path / "n")
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (out,) = session.run(None, {"attributes": x.numpy()})
+    np.testing.assert_allclose(out, raw.numpy(), rtol=1e-4, atol=1e-5)
+
+
+def test_checkpoints_without_conditioning_load_as_identity(datasets, tmp_path):
+    cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "o"), steps=1, batch_size=2)
+    train(cfg, show_progress=False)
+    state = torch.load(tmp_path / "o/checkpoint.pt", weights_only=True)
+    for k in ("in_shift", "in_scale"):
+        del state["model"][k]
+    torch.save(state, tmp_path / "o/checkpoint.pt")
+    model, _, _ = load_model(tmp_path / "o")
+    assert float(model.in_shift.abs().max()) == 0 and float(model.in_scale.min()) == 1
+    del state["model"]["out.conv.bias"]
+    torch.save(state, tmp_path / "o/checkpoint.pt")
+    with pytest.raises(ValueError, match="does not fit the network"):
+        load_model(tmp_path / "o")
+
+
+def test_random_crops_cut_input_and_target_alike(datasets):
+    full = ShardDataset(datasets["gi"], "train", loop=False, shuffle=0)
+    crops = ShardDataset(datasets["gi"], "train", loop=False, shuffle=0, crop=8)
+    seen = 0
+    for (x, y), (xf, yf) in zip(crops, full, strict=True):  # shuffle 0: the same order
+        assert x.shape[-2:] == (8, 8) and y.shape[-2:] == (8, 8)
+        # the window's position in the full example is the same for input and target
+        hits = [
+            (i, j)
+            for i in range(xf.shape[-2] - 7)
+            for j in range(xf.shape[-1] - 7)
+            if torch.equal(xf[..., i : i + 8, j : j + 8], x)
+        ]
+        assert hits and any(torch.equal(yf[..., i : i + 8, j : j + 8], y) for i, j in hits)
+        seen += 1
+    assert seen == 9  # 3 train views (4, val fraction 0.25), gi mono: 3 examples each
+
+
+def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_path):
+    cfg = TrainConfig(
+        data=str(datasets["ao"]),
+        out=str(tmp_path / "c"),
+        steps=4,
+        batch_size=2,
+        optimiser="adam",
+        lr=1e-3,
+        schedule="cosine",
+    )
+    train(cfg, show_progress=False)
+    state = torch.load(tmp_path / "c/checkpoint.pt", weights_only=True)
+    assert state["optimiser"]["param_groups"][0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    for name, value, message in (
+        ("schedule", "step", "--schedule must be one of constant, cosine"),
+        ("normalise", "yes", "--normalise must be one of none, stats"),
+        ("crop", -1, "--crop must be >= 0 pixels"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            TrainConfig(data=str(datasets["ao"]), out="x", **{name: value}).resolved()

@@ -293,6 +293,13 @@ def train_cmd(
     workers: Annotated[int, _opt("Data-loader worker processes.")] = 0,
     augment: Annotated[str, _opt("none, or online: random rotation/flip per sample.")] = "none",
     device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "auto",
+    normalise: Annotated[
+        str, _opt("stats: condition inputs by the train split's mean and deviation; none: raw.")
+    ] = "none",
+    crop: Annotated[int, _opt("Train on random square crops of this size (0: whole images).")] = 0,
+    schedule: Annotated[str, _opt("Learning rate: constant, or cosine decay over --steps.")] = (
+        "constant"
+    ),
     resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
 ):
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
@@ -315,6 +322,9 @@ def train_cmd(
         workers=workers,
         augment=augment,
         device=device,
+        normalise=normalise,
+        crop=crop,
+        schedule=schedule,
     )
     try:
         last = train(cfg, resume)

@@ -70,6 +70,35 @@ class Layout:
         return out
 
 
+def input_statistics(ds: Path, samples: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per network input channel (C_in,), the mean and standard deviation over surface pixels of
+    the first `samples` train samples (in shard order): the conditioning `train` stores in the
+    network. Constant channels get scale 1."""
+    data = ShardDataset(ds, "train", loop=False, shuffle=0)
+    sums, squares, count = 0.0, 0.0, 0
+    for n, (_, arrays, ref, _) in enumerate(data.samples()):
+        if n >= samples:
+            break
+        surface = torch.from_numpy(arrays["mask"][..., 0] > 0)
+        for x, _ in data.layout.examples(arrays, ref):
+            x = x[:, surface].double()  # (C_in, surface pixels)
+            sums, squares, count = sums + x.sum(1), squares + (x * x).sum(1), count + x.shape[1]
+    if not count:
+        raise ValueError(f"'{ds}' has no surface pixels in its train split")
+    mean = sums / count
+    std = (squares / count - mean * mean).clamp_min(0).sqrt()
+    return mean.float(), torch.where(std > 1e-6, std, torch.ones_like(std)).float()
+
+
+def random_crop(x: torch.Tensor, y: torch.Tensor, size: int, rng: np.random.Generator):
+    """The same random size x size window of an example's input (C_in, H, W) and target."""
+    h, w = x.shape[-2:]
+    if size >= min(h, w):
+        return x, y
+    i, j = int(rng.integers(h - size + 1)), int(rng.integers(w - size + 1))
+    return x[..., i : i + size, j : j + size], y[..., i : i + size, j : j + size]
+
+
 def online_transforms(spec: EffectSpec) -> tuple[str, ...]:
     """Transforms drawn on the fly: the paper's six, rotations only for baked environments."""
     return augment.PAPER_SIX[:4] if spec.bakes_environment else augment.PAPER_SIX
@@ -92,6 +121,7 @@ class ShardDataset(IterableDataset):
         seed: int = 0,
         loop: bool = True,
         shuffle: int = 32,
+        crop: int = 0,
     ):
         self.ds = Path(ds)
         meta = manifest.read(self.ds)
@@ -101,7 +131,7 @@ class ShardDataset(IterableDataset):
         if not self.shards:
             raise ValueError(f"'{ds}' has no {split} samples")
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
-        self.seed, self.loop, self.shuffle = seed, loop, shuffle
+        self.seed, self.loop, self.shuffle, self.crop = seed, loop, shuffle, crop
 
     def samples(self, epoch: int = 0):
         """Decoded (key, arrays, reference, meta) of this worker's share of one pass.
@@ -136,7 +166,7 @@ class ShardDataset(IterableDataset):
                     ref = both.pop(self.layout.reference)
                     arrays = both
                 for example in self.layout.examples(arrays, ref):
-                    buffer.append(example)
+                    buffer.append(random_crop(*example, self.crop, rng) if self.crop else example)
                     if len(buffer) >= max(1, self.shuffle):
                         yield buffer.pop(rng.integers(len(buffer)))
             epoch += 1

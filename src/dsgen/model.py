@@ -5,6 +5,10 @@ leaky ReLU. Down: one step per level, 2x2 mean pooling between levels. The coars
 single step. Up: bilinear upsampling of the coarser output, concatenated with the down output of
 the same level, one step; the up step of level 0 writes the output channels. A one-level network
 is a down step followed by the output step. Parameter counts reproduce Table 1.
+
+Inputs are first conditioned per channel, x' = (x - shift) / scale, with shift and scale kept as
+buffers of the network (identity unless the trainer sets them from the data set's statistics),
+so a checkpoint, `shade` and the ONNX graph all carry them and deployment stays one call.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ class DeepShader(nn.Module):
         if levels > 1 and u0 % 2:
             raise ValueError(f"u0 must be even for 2^n convolution groups, got {u0}")
         self.levels = levels
+        self.register_buffer("in_shift", torch.zeros(cin))
+        self.register_buffer("in_scale", torch.ones(cin))
         width = [u0 * 2**n for n in range(levels)]
         self.down = nn.ModuleList(
             Step(cin if n == 0 else width[n - 1], width[n], kernel, 2**n) for n in range(levels)
@@ -52,6 +58,7 @@ class DeepShader(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
+        x = (x - self.in_shift[:, None, None]) / self.in_scale[:, None, None]
         m = 2 ** (self.levels - 1)
         pad_h, pad_w = (-h) % m, (-w) % m
         if pad_h or pad_w:

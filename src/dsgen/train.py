@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,12 +19,14 @@ import torch
 from torch.utils.data import DataLoader
 
 from dsgen.effects import get_effect
-from dsgen.loader import Layout, ShardDataset
+from dsgen.loader import Layout, ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import DeepShader, parameter_count
 from dsgen.storage import manifest
 
 OPTIMISERS = ("adadelta", "adam", "sgd")
+NORMALISE = ("none", "stats")
+SCHEDULES = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,13 @@ class TrainConfig:
     """'none' or 'online' (random dihedral transform per sample, as `dsgen augment` bakes)."""
     device: str = "auto"
     """'auto' (cuda if available, else cpu), 'cpu' or 'cuda'."""
+    normalise: str = "none"
+    """'stats': inputs conditioned per channel by the train split's mean and deviation (kept in
+    the network, so shade and ONNX apply them); 'none': raw buffers as the paper feeds them."""
+    crop: int = 0
+    """Train on random crop x crop windows (0: whole images, as the paper)."""
+    schedule: str = "constant"
+    """Learning rate: 'constant', or 'cosine' decay to 0 over `steps`."""
 
     def resolved(self) -> TrainConfig:
         meta = manifest.read(Path(self.data))
@@ -68,6 +78,14 @@ class TrainConfig:
             raise ValueError(
                 f"unknown optimiser {self.optimiser!r}; known: {', '.join(OPTIMISERS)}"
             )
+        for name, value, known in (
+            ("--normalise", self.normalise, NORMALISE),
+            ("--schedule", self.schedule, SCHEDULES),
+        ):
+            if value not in known:
+                raise ValueError(f"{name} must be one of {', '.join(known)}, got {value!r}")
+        if self.crop < 0:
+            raise ValueError(f"--crop must be >= 0 pixels, got {self.crop}")
         if self.augment not in ("none", "online"):
             raise ValueError(f"--augment must be none or online, got {self.augment!r}")
         return dataclasses.replace(
@@ -164,8 +182,15 @@ def load_model(run: Path, device: str = "cpu") -> tuple[DeepShader, Layout, Trai
     state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
     cfg = TrainConfig(**state["config"])
     model, layout = build(cfg)
-    model.load_state_dict(state["model"])
+    _load_weights(model, state["model"])
     return model.eval(), layout, cfg
+
+
+def _load_weights(model: DeepShader, weights: dict) -> None:
+    """Load a state dict; checkpoints from before input conditioning get the identity."""
+    missing, unexpected = model.load_state_dict(weights, strict=False)
+    if unexpected or set(missing) - {"in_shift", "in_scale"}:
+        raise ValueError(f"checkpoint does not fit the network: {missing or unexpected}")
 
 
 def validate(model, ds: ShardDataset, cfg: TrainConfig, loss_fn, device) -> dict:
@@ -220,18 +245,31 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     torch.manual_seed(cfg.seed)
     model, layout = build(cfg)
     model.to(device)
+    if cfg.normalise == "stats":
+        shift, scale = input_statistics(Path(cfg.data))
+        model.in_shift.copy_(shift)
+        model.in_scale.copy_(scale)
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
     if resume and (run / "checkpoint.pt").exists():
         state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
-        model.load_state_dict(state["model"])
+        _load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step, before_s = state["step"], state.get("train_s", 0.0)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model)
     loss_fn = get_loss(cfg.loss)
-    train_ds = ShardDataset(Path(cfg.data), "train", cfg.augment == "online", cfg.seed + step)
+    train_ds = ShardDataset(
+        Path(cfg.data), "train", cfg.augment == "online", cfg.seed + step, crop=cfg.crop
+    )
+    schedule = None
+    if cfg.schedule == "cosine":
+        done = step  # resumed runs continue the curve where they stopped
+        schedule = torch.optim.lr_scheduler.LambdaLR(
+            optimiser,
+            lambda s: 0.5 * (1 + math.cos(math.pi * min(s + done, cfg.steps) / cfg.steps)),
+        )
     has_val = any(s["path"].startswith("val/") for s in manifest.read(Path(cfg.data))["shards"])
     val_ds = ShardDataset(Path(cfg.data), "val", seed=1234, loop=False) if has_val else None
     if rank:
@@ -260,6 +298,8 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             scaler.scale(loss).backward()
             scaler.step(optimiser)
             scaler.update()
+            if schedule:
+                schedule.step()
             step, seen = step + 1, seen + len(x)
             rate = seen / (time.perf_counter() - t0)
             progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
