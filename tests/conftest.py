@@ -34,6 +34,17 @@ def open_plane() -> Scene:
     return Scene("plane", "train", [box((400, 1, 400), (0, -0.5, 0), "floor")])
 
 
+@pytest.fixture(scope="module")
+def one_thread():
+    """Small images gain nothing from torch threads, and lose much on a shared 2-core machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="session")
 def mi():
     """Mitsuba with dsgen's variant set (llvm_ad_rgb here) and dsgen's plugins registered."""

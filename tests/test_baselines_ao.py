@@ -21,13 +21,7 @@ Z = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1)
 CAMERA = ((-1.5, 2.0, 0.3), (0.7, 0.0, 0.0))  # above the floor, looking at the corner
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """64 x 64 images gain nothing from threads, and lose much on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def floor_and_wall(wall_x: float, size: int = 64, **effect_params) -> Frame:

@@ -28,13 +28,7 @@ from tests.test_baselines_ao import (
 FLOOR = ((0, 0, 0), (0, 1, 0))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """64 x 64 images gain nothing from threads, and lose much on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def blur(frame: Frame, ao: torch.Tensor, radius: int, normals: bool = True, **kw) -> torch.Tensor:

@@ -15,15 +15,7 @@ from dsgen.scene import envmaps
 from tests.screen import planes_frame
 from tests.test_ao import ao_closed_form
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """These images are tiny: a second thread only adds hand-off cost (ten-fold on a busy
-    2-core machine)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 WALL = 1.0

@@ -21,13 +21,7 @@ S_ALBEDO = float(burley.scale(ALBEDO))
 FACING = ((0, 0, 0), (0, 0, -1))  # camera at the origin looking down -z (world)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Small images gain nothing from threads, and lose much on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def plane(z: float, L, d: float, size: int = 64, tilt_deg: float = 0.0, **effect_params) -> Frame:
