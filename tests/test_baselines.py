@@ -97,6 +97,23 @@ def test_shape_range_and_batch_independence(test_sets, spec: BaselineSpec):
         torch.testing.assert_close(spec.shade(one, p), together[i : i + 1], atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("spec", CLASSIC, ids=lambda s: s.name)
+def test_cpu_and_cuda_agree(test_sets, spec: BaselineSpec):
+    frame, _ = _frame(test_sets[spec.effect], 2)
+    cuda = Frame(
+        {k: v.cuda() for k, v in frame.buffers.items()},
+        frame.K.cuda(),
+        frame.to_world.cuda(),
+        frame.effect_params,
+        frame.views,
+    )
+    p = spec.params()
+    torch.testing.assert_close(
+        spec.shade(cuda, p).cpu(), spec.shade(frame, p), atol=1e-3, rtol=1e-3
+    )
+
+
 def test_trivial_is_the_input_light_or_the_mean(test_sets):
     for effect in ("ao", "dof"):
         ds = test_sets[effect]
