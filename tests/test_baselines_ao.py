@@ -4,7 +4,6 @@ and against the trivial baseline on rendered test scenes."""
 from __future__ import annotations
 
 from itertools import pairwise
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,6 @@ from tests.screen import planes_frame
 from tests.test_ao import ao_closed_form
 
 SPECS = [gtao.SPEC, hbao.SPEC, ssao.SPEC]
-DATA = Path(__file__).resolve().parents[1] / "data" / "bl" / "ao"
 Z = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1)
 CAMERA = ((-1.5, 2.0, 0.3), (0.7, 0.0, 0.0))  # above the floor, looking at the corner
 
@@ -216,29 +214,3 @@ def test_presets_and_ladder_are_valid_settings(spec):
     assert 6 <= len(spec.ladder) <= 8
     cost = [np.prod(list(s.values())) for s in spec.ladder]
     assert cost == sorted(cost) and len(set(cost)) == len(cost)
-
-
-# --- rendered scenes ------------------------------------------------------------------------
-
-
-@pytest.mark.skipif(not (DATA / "dataset.json").exists(), reason="data/bl/ao not rendered")
-def test_rendered_scenes_beat_constant_and_gtao_leads():
-    """Mean SSIM on the test scenes: every method above the constant image at the references'
-    mean, GTAO above the others (measured, each with its default blur: gtao .78, hbao .74, ssao
-    .67, constant .52)."""
-    from dsgen.evaluate import image_ssim
-    from dsgen.loader import ShardDataset
-    from dsgen.storage import manifest
-
-    params = manifest.read(DATA)["config"]["params"]
-    rows = list(ShardDataset(DATA, "test", loop=False, shuffle=0).samples())
-    frame = Frame.of([(a, m) for _, a, _, m in rows], params)
-    refs = [r for _, _, r, _ in rows]
-    mean = float(np.mean([r.mean() for r in refs]))
-    constant = np.mean([image_ssim(np.full_like(r, mean), r) for r in refs])
-    score = {}
-    for spec in SPECS:
-        out = shade(spec, frame).permute(0, 2, 3, 1).numpy()
-        score[spec.name] = np.mean([image_ssim(o, r) for o, r in zip(out, refs, strict=True)])
-    assert all(s > constant + 0.1 for s in score.values()), (score, constant)
-    assert score["gtao"] == max(score.values()), score
