@@ -4,6 +4,7 @@ same-time ladder, the 768 x 512 timing frame and the commands around them."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -112,6 +113,16 @@ def test_cpu_and_cuda_agree(test_sets, spec: BaselineSpec):
     torch.testing.assert_close(
         spec.shade(cuda, p).cpu(), spec.shade(frame, p), atol=1e-3, rtol=1e-3
     )
+
+
+def test_trivial_reads_light_only_where_the_network_does(test_sets):
+    meta = manifest.read(test_sets["ao"])
+    assert not method("trivial", meta).params.light  # even where L is stored (--attributes all)
+    frame, refs = _frame(test_sets["ao"], 1)
+    frame.buffers["L"] = torch.zeros(1, 3, *refs[0].shape[:2])
+    p = dataclasses.replace(method("trivial", meta).params, value=0.5)
+    assert torch.all(get_baseline("trivial").shade(frame, p) == 0.5)
+    assert method("trivial", manifest.read(test_sets["dof"])).params.light
 
 
 def test_trivial_is_the_input_light_or_the_mean(test_sets):

@@ -15,6 +15,7 @@ import torch
 
 from dsgen import timing
 from dsgen.baselines import BaselineSpec, Frame, get_baseline
+from dsgen.effects import get_effect
 from dsgen.effects.base import make_params
 from dsgen.loader import Layout, ShardDataset
 from dsgen.losses import ssim
@@ -78,6 +79,7 @@ def method(name: str, meta: dict, values: dict | None = None, preset: str | None
     settings.update(values or {})
     if name == "trivial":
         settings.setdefault("channels", REFERENCES[next(iter(meta["reference"]))].channels)
+        settings.setdefault("light", "L" in get_effect(effect).inputs)
     missing = [n for n in spec.reads if n not in meta["attributes"] and name != "trivial"]
     if missing:
         raise ValueError(

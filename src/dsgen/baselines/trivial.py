@@ -16,10 +16,13 @@ class TrivialParams:
     """The constant image's value where the effect has no L input."""
     channels: int = 1
     """Channels of the constant image (the reference's)."""
+    light: bool = False
+    """Return the input L (set for effects whose network reads L; a data set storing all
+    buffers has L for ao too, which is no input of its network)."""
 
 
 def shade(frame: Frame, p: TrivialParams) -> torch.Tensor:
-    if "L" in frame.buffers:
+    if p.light:
         return frame["L"][:, : p.channels].clone()
     b, h, w = frame.shape
     return torch.full((b, p.channels, h, w), p.value, device=frame.device)
