@@ -229,6 +229,21 @@ def test_baseline_command_bad_input(test_sets, tmp_path, args, message):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--baseline", "gtao", "--baseline", "hbao", "--param", "slices=8"], "name the method"),
+        (["--baseline", "gtao", "--param", "ssgi.steps=2"], "'ssgi' is not among the --baseline"),
+        (["--baseline", "gtao", "--param", "gtao.slices"], "--param expects NAME=VALUE"),
+        (["--baseline", "ssdo"], "is for effect 'do'"),
+    ],
+)
+def test_evaluate_command_bad_baseline_settings(test_sets, tmp_path, args, message):
+    r = run("evaluate", str(tmp_path / "run"), str(test_sets["ao"]), *args)
+    assert r.exit_code == 2 and message in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and "Traceback" not in r.output
+
+
 def test_evaluate_same_time_and_report(tmp_path, mi):
     from dsgen.plan import RenderConfig
     from dsgen.render.run import render_dataset

@@ -254,3 +254,21 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
     ):
         with pytest.raises(ValueError, match=message):
             TrainConfig(data=str(datasets["ao"]), out="x", **{name: value}).resolved()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--normalise", "yes"], "--normalise must be one of none, stats"),
+        (["--schedule", "step"], "--schedule must be one of constant, cosine"),
+        (["--crop", "-4"], "--crop must be >= 0 pixels"),
+    ],
+)
+def test_train_command_refuses_bad_options(datasets, tmp_path, args, message):
+    from typer.testing import CliRunner
+
+    from dsgen.cli import app
+
+    r = CliRunner().invoke(app, ["train", str(datasets["ao"]), "--out", str(tmp_path / "r"), *args])
+    assert r.exit_code == 2 and message in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()

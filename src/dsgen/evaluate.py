@@ -15,13 +15,12 @@ import torch
 
 from dsgen import timing
 from dsgen.baselines import BaselineSpec, Frame, get_baseline
-from dsgen.effects import get_effect
 from dsgen.effects.base import make_params
 from dsgen.loader import Layout, ShardDataset
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet
-from dsgen.schema import REFERENCES
-from dsgen.storage import manifest
+from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.storage import exr, manifest
 from dsgen.train import load_model, pick_device
 
 BATCH = 4
@@ -70,17 +69,14 @@ def method(name: str, meta: dict, values: dict | None = None, preset: str | None
         raise ValueError(
             f"baseline {name!r} is for effect {spec.effect!r}, this data set is {effect!r}"
         )
-    settings = {}
+    settings = spec.data_defaults(meta)
     if preset is not None:
         if preset not in spec.presets:
             known = ", ".join(spec.presets) or "none"
             raise ValueError(f"baseline {name!r} has no preset {preset!r}; known: {known}")
         settings.update(spec.presets[preset])
     settings.update(values or {})
-    if name == "trivial":
-        settings.setdefault("channels", REFERENCES[next(iter(meta["reference"]))].channels)
-        settings.setdefault("light", "L" in get_effect(effect).inputs)
-    missing = [n for n in spec.reads if n not in meta["attributes"] and name != "trivial"]
+    missing = [n for n in spec.reads if n not in meta["attributes"]]
     if missing:
         raise ValueError(
             f"baseline {name!r} reads {', '.join(missing)}, which '{effect}' data lacks"
@@ -146,22 +142,19 @@ def score(
             m.name: m.shade([(a, j) for _, a, _, j in chunk], effect_params, dev) for m in methods
         }
         for i, (key, arrays, ref, info) in enumerate(chunk):
-            images = {}
-            if model is not None:
-                images[f"network:{ref_buffer.name}"] = predict(model, layout, arrays, ref)
-            images.update({f"{m}:{ref_buffer.name}": out[i] for m, out in shaded.items()})
+            images = {"network": predict(model, layout, arrays, ref)} if model is not None else {}
+            images.update({m: out[i] for m, out in shaded.items()})
             entry = {
-                ("ssim" if label.startswith("network:") else f"{label.split(':')[0]}_ssim"): (
-                    image_ssim(img, ref)
-                )
-                for label, img in images.items()
+                "ssim" if name == "network" else f"{name}_ssim": image_ssim(img, ref)
+                for name, img in images.items()
             }
             per_scene.setdefault(info["scene"], []).append(entry)
             if images_out is not None:
                 _write_images(images_out, key, images, ref_buffer)
             if len(rows) < sheet:
                 shown = "L" if "L" in arrays else data.layout.inputs[0]
-                row = {shown: arrays[shown], "mask": arrays["mask"], **images}
+                shaded_row = {f"{n}:{ref_buffer.name}": img for n, img in images.items()}
+                row = {shown: arrays[shown], "mask": arrays["mask"], **shaded_row}
                 rows.append((key, {**row, ref_buffer.name: ref}))
     if not per_scene:
         raise ValueError(f"'{ds}' has no {split} samples")
@@ -175,11 +168,8 @@ def score(
 
 
 def _write_images(out: Path, key: str, images: dict, ref_buffer) -> None:
-    from dsgen.storage import exr
-
     out.mkdir(parents=True, exist_ok=True)
-    for label, img in images.items():
-        name = label.split(":")[0]
+    for name, img in images.items():
         (out / f"{key}.{name}.exr").write_bytes(exr.encode([ref_buffer], {ref_buffer.name: img}))
 
 
@@ -270,9 +260,6 @@ def score_baseline(
 
 def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     """Run a trained Deep Shader on one sample's attribute EXR; write its output EXR."""
-    from dsgen.schema import ATTRIBUTES, REFERENCES
-    from dsgen.storage import exr
-
     model, layout, _ = load_model(run)
     arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
     ref_buffer = REFERENCES[layout.reference]

@@ -90,7 +90,7 @@ def markdown(rows: list[dict]) -> str:
             f"| {r['baseline'] or '-'} | {_f(r['baseline_ssim'], '.3f')} "
             f"| {_f(r['trivial_ssim'], '.3f')} | {_f(r['network_ms'], '.1f')} "
             f"| {_f(r['baseline_ms'], '.1f')}{over} | {r['device'] or '-'} | {r['steps']} "
-            f"| {_f(r['train_s'] and r['train_s'] / 60, '.1f')} "
+            f"| {_f(r['train_s'] / 60 if r['train_s'] is not None else None, '.1f')} "
             f"| {r['samples']['train']} / {r['test_samples']} | {_f(r['paper_ssim'], '.3f')} "
             f"| {_f(r['paper_ms'], 'g')} |"
         )

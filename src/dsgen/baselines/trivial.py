@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import torch
 
 from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.effects import get_effect
+from dsgen.schema import REFERENCES
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,12 @@ def shade(frame: Frame, p: TrivialParams) -> torch.Tensor:
     return torch.full((b, p.channels, h, w), p.value, device=frame.device)
 
 
+def data_defaults(meta: dict) -> dict:
+    """The reference's channel count; L exactly where the effect's network reads it."""
+    channels = REFERENCES[next(iter(meta["reference"]))].channels
+    return {"channels": channels, "light": "L" in get_effect(meta["effect"]).inputs}
+
+
 SPEC = BaselineSpec(
     name="trivial",
     effect="*",
@@ -35,5 +43,6 @@ SPEC = BaselineSpec(
     description="the input's own direct light L, or a constant image (the references' mean)",
     params=TrivialParams,
     shade=shade,
-    reads=("L",),
+    reads=(),
+    data_defaults=data_defaults,
 )
