@@ -1,6 +1,6 @@
 """Classic screen-space shaders against the Deep Shaders, side by side in one run: each method's
 time for one 768 x 512 frame (Table 1's size) at its default, its presets and the dearest rung
-of its same-time ladder, next to the effect's network (mono: three channels as a batch of 3),
+of its same-time ladder, next to the effect's network (mono: one pass per reference channel),
 on the CPU and, where present, on CUDA. Frames are rendered scenes resampled to 768 x 512."""
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def main() -> None:
             net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
             for device in devices:
                 frame = frame_of(Path(tmp) / effect, device)
-                net_ms = timing.network_ms(net, io.in_channels, io.mono, device)
+                net_ms = timing.network_ms(net, io.in_channels, io.per_frame, device)
                 print(f"\n## {effect} on {device_name(device)}: network {net_ms:.1f} ms")
                 for m in methods:
                     settings = {"default": {}, **m.presets}

@@ -1,6 +1,8 @@
-"""Training throughput at 256x256 on this machine's CPU, for ao and dof: the loader alone
-(samples/s decoded and batched from the shards) against full training steps (samples/s), and the
-forward pass of each effect's network at 768x512 (the paper's Table 1 timing resolution)."""
+"""Training throughput on this machine's CPU, side by side in one run: (1) one AO training step
+(forward, DSSIM, backward, Adam) at 256x256 and on 128x128 crops, memory layouts and precisions
+against the contiguous fp32 step dsgen used before; (2) the loader, decoding every epoch against
+the in-memory cache; (3) `dsgen train` end to end, its defaults against no cache; (4) each
+effect's network at 768x512 (Table 1's timing size), one pass per reference channel."""
 
 from __future__ import annotations
 
@@ -10,26 +12,61 @@ from pathlib import Path
 
 import torch
 from bench_ao import SCENE, header
-from torch.utils.data import DataLoader
 
 from dsgen import backend
 from dsgen.effects import EFFECTS
 from dsgen.loader import Layout, ShardDataset
+from dsgen.losses import dssim
 from dsgen.model import DeepShader, parameter_count
 from dsgen.plan import RenderConfig
+from dsgen.timing import network_ms
 from dsgen.train import TrainConfig, train
 
 BATCH = 8
 
 
-def loader_rate(ds: Path, workers: int, batches: int = 20) -> float:
-    loader = DataLoader(ShardDataset(ds, "train"), batch_size=BATCH, num_workers=workers)
-    it = iter(loader)
-    next(it)
+def bf16_supported() -> bool:
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
+    """Samples/s of AO training steps on random inputs at res x res."""
+    torch.manual_seed(0)
+    net = DeepShader(6, 1, 8, 6, 3)
+    x, y = torch.randn(BATCH, 6, res, res), torch.rand(BATCH, 1, res, res)
+    if layout != "contiguous":
+        net = net.to(memory_format=torch.channels_last)
+        x = x.contiguous(memory_format=torch.channels_last)
+    f = torch.compile(net) if layout == "channels_last+compile" else net
+    opt = torch.optim.Adam(net.parameters(), 1e-3)
+
+    def step():
+        with torch.autocast("cpu", torch.bfloat16, enabled=precision == "bf16"):
+            pred = f(x)
+        loss = dssim(pred.float(), y).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    for _ in range(2):
+        step()
     t = time.perf_counter()
-    for _ in range(batches):
+    for _ in range(steps):
+        step()
+    return steps * BATCH / (time.perf_counter() - t)
+
+
+def loader_ms(ds: Path, cache_mb: int, crop: int) -> float:
+    """Milliseconds per example after one full epoch (the cache filled), online augmentation."""
+    data = ShardDataset(ds, "train", online_augment=True, crop=crop, cache_mb=cache_mb)
+    n = sum(1 for _ in data.samples())
+    it = iter(data)
+    for _ in range(n + 8):
         next(it)
-    return batches * BATCH / (time.perf_counter() - t)
+    t = time.perf_counter()
+    for _ in range(2 * n):
+        next(it)
+    return (time.perf_counter() - t) / (2 * n) * 1e3
 
 
 def main() -> None:
@@ -38,48 +75,71 @@ def main() -> None:
     backend.variant()
     header("dsgen training benchmark")
     print(f"# torch {torch.__version__}, {torch.get_num_threads()} threads, batch {BATCH}")
+
+    print("\n## 1. one AO training step (samples/s; ratio to the contiguous fp32 step)")
+    variants = [
+        ("contiguous", "fp32"),
+        ("channels_last", "fp32"),
+        ("channels_last+compile", "fp32"),
+    ]
+    if bf16_supported():
+        variants.append(("channels_last", "bf16"))
+    for res in (256, 128):
+        rates = {v: step_rate(res, *v) for v in variants}
+        base = rates[variants[0]]
+        for (layout, precision), r in rates.items():
+            print(f"{res:>3}x{res:<3} {layout:<22} {precision:<5} {r:7.1f}   {r / base:5.2f}x")
+    if not bf16_supported():
+        print("(bf16: this CPU has no AVX-512 BF16 / AMX, not measured)")
+
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        print("\n## 1. loader vs training, 256x256 (samples/s; mono effects: one per channel)")
-        for effect in ("ao", "dof"):
-            cfg = RenderConfig(
-                effect=effect,
-                scenes=(SCENE,),
-                views=8,
-                test_views=0,
-                val_fraction=0.0,
-                res=256,
-                spp=16,
-                shard_size=4,
-            )
-            render_dataset(cfg, tmp / effect, show_progress=False)
-            loader0, loader2 = loader_rate(tmp / effect, 0), loader_rate(tmp / effect, 2)
-            run = TrainConfig(
-                data=str(tmp / effect),
-                out=str(tmp / f"run-{effect}"),
-                steps=30,
-                batch_size=BATCH,
-                val_every=10**6,
-                checkpoint_every=10**6,
-            )
-            rate = train(run, show_progress=False)["samples_per_s"]
-            bound = "loader" if loader0 < rate else "training steps"
+        cfg = RenderConfig(
+            effect="ao",
+            scenes=(SCENE,),
+            views=24,
+            test_views=0,
+            val_fraction=0.0,
+            res=256,
+            spp=8,
+            shard_size=8,
+        )
+        render_dataset(cfg, tmp / "ao", show_progress=False)
+        print("\n## 2. loader, ms per example after one epoch (online augmentation)")
+        for crop in (0, 128):
+            plain, cached = loader_ms(tmp / "ao", 0, crop), loader_ms(tmp / "ao", 4096, crop)
             print(
-                f"{effect:<4} loader {loader0:7.1f} (0 workers) {loader2:7.1f} (2 workers)   "
-                f"training {rate:6.1f}   -> bound by {bound} (in-process loading)"
+                f"crop {crop:>3}: decode every epoch {plain:6.2f}   cached {cached:6.2f}   "
+                f"{plain / cached:5.2f}x"
             )
-    print("\n## 2. forward pass at 768x512, batch 1 (mono: three channels as a batch of 3)")
+        print("\n## 3. dsgen train end to end, AO (samples/s over 60 steps; ratio to defaults)")
+        options = {"defaults": {}, "--cache-mb 0": {"cache_mb": 0}, "--workers 1": {"workers": 1}}
+        if bf16_supported():
+            options["--precision bf16"] = {"precision": "bf16"}
+        for crop in (0, 128):
+            rates = {}
+            for name, extra in options.items():
+                run = TrainConfig(
+                    data=str(tmp / "ao"),
+                    out=str(tmp / f"run-{crop}-{len(rates)}"),
+                    steps=60,
+                    batch_size=BATCH,
+                    crop=crop,
+                    val_every=10**6,
+                    checkpoint_every=10**6,
+                    **extra,
+                )
+                rates[name] = train(run, show_progress=False)["samples_per_s"]
+            base = rates["defaults"]
+            cells = [f"{n} {r:6.1f} ({r / base:4.2f}x)" for n, r in rates.items()]
+            print(f"crop {crop:>3}: " + "   ".join(cells))
+
+    print("\n## 4. networks at 768x512, channels-last (one pass per reference channel)")
     for name, spec in EFFECTS.items():
         io = Layout.of(spec)
-        net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel).eval()
-        x = torch.randn(3 if spec.mono else 1, io.in_channels, 512, 768)
-        with torch.no_grad():
-            net(x)
-            t = time.perf_counter()
-            for _ in range(3):
-                net(x)
-        ms = (time.perf_counter() - t) / 3 * 1e3
-        print(f"{name:<6} {parameter_count(net):>8,} parameters  {ms:8.1f} ms (CPU)")
+        net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
+        ms = network_ms(net, io.in_channels, io.per_frame, torch.device("cpu"))
+        print(f"{name:<6} {parameter_count(net):>8,} parameters  x{io.per_frame}  {ms:8.1f} ms")
 
 
 if __name__ == "__main__":

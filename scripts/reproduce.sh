@@ -15,15 +15,15 @@ run=${RUN:-data/reproduce/$profile/runs/$effect}
 case "$profile" in
 quick)  # 10 train scenes x 8 views at 128 px, 300 steps
     render=(--views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 --shard-size 4)
-    train=(--steps 300 --batch-size 8 --augment online)
+    train=(--steps 300 --batch-size 8)
     ;;
-cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; online augmentation
+cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; the default recipe
     render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 512)
-    train=(--steps 3000 --batch-size 8 --augment online)
+    train=(--steps 16000 --batch-size 8)
     ;;
 paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
     render=(--views 1000 --test-views 250)
-    train=(--steps 100000 --batch-size 8 --augment online)
+    train=(--steps 100000 --batch-size 8)
     ;;
 *)
     echo "reproduce: unknown profile '$profile'; expected quick, cpu or paper" >&2

@@ -211,6 +211,11 @@ def test_unknown_weighting_is_refused():
 def test_presets_and_ladder_are_valid_settings(spec):
     for setting in [*spec.presets.values(), *spec.ladder]:
         spec.params(**setting)
-    assert 6 <= len(spec.ladder) <= 8
-    cost = [np.prod(list(s.values())) for s in spec.ladder]
+    assert 6 <= len(spec.ladder) <= 11
+    # rising cost: taps (the product of the counts), then the blur radius at equal taps
+    blur = spec.params().blur
+    cost = [
+        (np.prod([v for k, v in s.items() if k != "blur"]), s.get("blur", blur))
+        for s in spec.ladder
+    ]
     assert cost == sorted(cost) and len(set(cost)) == len(cost)

@@ -165,6 +165,30 @@ def test_resume_renders_only_missing_shards(recipes, tmp_path):
     assert json.loads((out / "dataset.json").read_text())["complete"]
 
 
+def test_val_references_at_their_own_spp_and_old_renders_resume(recipes, tmp_path):
+    """--val-spp renders val at its own spp (one view of 10 per train scene: val fraction 0.1);
+    a render.json from before the option resumes as if val had the train spp."""
+    out = tmp_path / "valspp"
+    args = render_args(out, recipes, "--views", "10", "--val-spp", "8")
+    assert run(*args).exit_code == 0
+    meta = json.loads((out / "dataset.json").read_text())
+    assert meta["spp"] == {"train": 4, "val": 8, "test": 8}
+    spp = {
+        info["split"]: info["spp"]
+        for m in members_by_key(out).values()
+        for info in [json.loads(m["json"])]
+    }
+    assert spp == {"train": 4, "val": 8, "test": 8}
+    old = tmp_path / "old"
+    assert render(old, recipes).exit_code == 0
+    cfg = json.loads((old / "render.json").read_text())
+    del cfg["val_spp"]
+    (old / "render.json").write_text(json.dumps(cfg))
+    result = render(old, recipes)
+    assert result.exit_code == 0, result.output
+    assert "--val-spp" not in result.output
+
+
 def snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
@@ -177,6 +201,7 @@ def snapshot(folder: Path) -> dict[str, bytes]:
         (["--views", "0"], "--views must be >= 1, got 0"),
         (["--spp", "0"], "--spp must be >= 1, got 0"),
         (["--test-spp", "-3"], "--test-spp must be >= 1, got -3"),
+        (["--val-spp", "0"], "--val-spp must be >= 1, got 0"),
         (["--res", "4"], "--res must be >= 8, got 4"),
         (["--val-fraction", "1.5"], "--val-fraction must be in [0, 1), got 1.5"),
         (["--ao-weighting", "gauss"], "unknown weighting 'gauss'; known: cosine, uniform"),

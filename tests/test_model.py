@@ -52,6 +52,35 @@ def test_levels_have_u0_2n_kernels_in_2n_groups():
     assert net.out.conv.out_channels == 1
 
 
+def test_he_init_keeps_each_steps_second_moment_and_the_coarse_levels_alive():
+    """A He-initialised grouped step maps a unit-variance input to a unit second moment (within
+    sampling error); through the AO network's 6 levels the coarsest features keep a useful share
+    of the input's scale, where PyTorch's default init shrinks them by an order of magnitude."""
+    torch.manual_seed(0)
+    x = torch.randn(4, 32, 64, 64)
+    step = DeepShader(32, 1, 32, 2, 3).down[1]  # 32 -> 64 kernels in 2 groups
+    y = step(x)  # convolution and leaky ReLU
+    assert float(y.pow(2).mean()) == pytest.approx(float(x.pow(2).mean()), rel=0.1)
+    assert float(step.conv.bias.abs().max()) == 0
+    rms = {}
+    for init in ("he", "torch"):
+        torch.manual_seed(1)
+        net = DeepShader(6, 1, 8, 6, 3, init=init)
+        h = torch.randn(2, 6, 128, 128)
+        for n, down in enumerate(net.down):
+            h = down(h if n == 0 else torch.nn.functional.avg_pool2d(h, 2))
+        rms[init] = float(h.pow(2).mean().sqrt())
+    assert rms["he"] > 0.1 and rms["he"] > 5 * rms["torch"], rms
+    with pytest.raises(ValueError, match="--init must be one of he, torch"):
+        DeepShader(6, 1, 8, 6, 3, init="xavier")
+
+
+def test_a_frame_is_one_pass_per_reference_channel_of_a_mono_network():
+    per_frame = {name: Layout.of(spec).per_frame for name, spec in EFFECTS.items()}
+    assert per_frame["ao"] == 1 and per_frame["gi"] == per_frame["dof"] == 3
+    assert per_frame["do"] == per_frame["multi"] == per_frame["ibl"] == 1
+
+
 @pytest.mark.parametrize("size", [(16, 16), (20, 24), (33, 17)])
 def test_any_image_size_keeps_its_shape(size):
     x = torch.randn(2, 6, *size)

@@ -41,6 +41,23 @@ def test_exr_round_trip_keeps_channels_and_half_precision():
     np.testing.assert_array_equal(full["Ps"], arrays["Ps"])
 
 
+def test_radiance_beyond_half_range_is_stored_in_float32_not_as_infinity():
+    """A light source seen directly (L = 1e5) keeps its value; buffers within range stay half,
+    and the in-memory rounding of online augmentation matches what the shard holds."""
+    L = np.full((4, 4, 3), 0.3, np.float32)
+    L[1, 2] = [1.0e5, 7.0e4, 65504.0]
+    Ns = np.zeros((4, 4, 3), np.float32) + [0.0, 0.0, -1.0]
+    data = exr.encode([ATTRIBUTES["L"], ATTRIBUTES["Ns"]], {"L": L, "Ns": Ns})
+    header = OpenEXR.File(io.BytesIO(data), separate_channels=True).channels()
+    assert header["L.R"].pixels.dtype == np.float32 and header["Ns.X"].pixels.dtype == np.float16
+    out = exr.decode([ATTRIBUTES["L"], ATTRIBUTES["Ns"]], data)
+    assert np.isfinite(out["L"]).all() and out["L"][1, 2, 0] == 1.0e5
+    assert np.array_equal(out["L"], exr.as_stored(L)) and np.array_equal(
+        out["Ns"], exr.as_stored(Ns)
+    )
+    assert exr.fits_half(np.array([65504.0, -65504.0])) and not exr.fits_half(np.array([65520.0]))
+
+
 def test_exr_channel_names_follow_schema():
     assert get_attribute("Ps").exr_channels == ["Ps.X", "Ps.Y", "Ps.Z"]
     assert get_attribute("Rdiff").exr_channels == ["Rdiff.R", "Rdiff.G", "Rdiff.B"]

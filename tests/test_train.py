@@ -251,6 +251,8 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
         ("schedule", "step", "--schedule must be one of constant, cosine"),
         ("normalise", "yes", "--normalise must be one of none, stats"),
         ("crop", -1, "--crop must be >= 0 pixels"),
+        ("precision", "fp8", "--precision must be one of auto, fp32, bf16, fp16"),
+        ("cache_mb", -1, "--cache-mb must be >= 0"),
     ):
         with pytest.raises(ValueError, match=message):
             TrainConfig(data=str(datasets["ao"]), out="x", **{name: value}).resolved()
@@ -262,6 +264,7 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
         (["--normalise", "yes"], "--normalise must be one of none, stats"),
         (["--schedule", "step"], "--schedule must be one of constant, cosine"),
         (["--crop", "-4"], "--crop must be >= 0 pixels"),
+        (["--precision", "fp16", "--device", "cpu"], "--precision fp16 needs a CUDA device"),
     ],
 )
 def test_train_command_refuses_bad_options(datasets, tmp_path, args, message):
@@ -272,3 +275,98 @@ def test_train_command_refuses_bad_options(datasets, tmp_path, args, message):
     r = CliRunner().invoke(app, ["train", str(datasets["ao"]), "--out", str(tmp_path / "r"), *args])
     assert r.exit_code == 2 and message in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_cached_epochs_are_the_decoded_samples_and_read_only(datasets):
+    """The in-memory cache gives every epoch exactly what decoding the shards gives."""
+    plain = ShardDataset(datasets["dof"], "train", loop=False, shuffle=0)
+    cached = ShardDataset(datasets["dof"], "train", loop=False, shuffle=0, cache_mb=64)
+    for epoch in (0, 1, 2):
+        pairs = list(zip(plain.samples(epoch), cached.samples(epoch), strict=True))
+        assert pairs
+        for (k1, a1, r1, m1), (k2, a2, r2, m2) in pairs:
+            assert k1 == k2 and m1 == m2 and np.array_equal(r1, r2)
+            assert a1.keys() == a2.keys() and all(np.array_equal(a1[n], a2[n]) for n in a1)
+            assert not r2.flags.writeable
+    assert cached._cached_bytes > 0 and len(cached._cache) == len(cached.shards)
+    tiny_budget = ShardDataset(datasets["dof"], "train", loop=False, shuffle=0, cache_mb=0)
+    list(tiny_budget.samples())
+    assert not tiny_budget._cache
+    x, y = next(iter(cached))
+    x += 1  # examples never share memory with the cached buffers
+    assert np.array_equal(next(cached.samples())[2], next(plain.samples())[2])
+
+
+def test_bf16_training_on_cpu_runs_and_stays_close_to_fp32(datasets, tmp_path):
+    """bf16 autocast changes rounding, not the result: two Adam steps give nearly the same loss."""
+    losses = {}
+    for precision in ("fp32", "bf16"):
+        cfg = TrainConfig(
+            data=str(datasets["ao"]),
+            out=str(tmp_path / precision),
+            steps=2,
+            batch_size=2,
+            optimiser="adam",
+            lr=1e-3,
+            device="cpu",
+            precision=precision,
+            val_every=10**6,
+        )
+        losses[precision] = train(cfg, show_progress=False)["loss"]
+    assert np.isfinite(losses["bf16"])
+    assert losses["bf16"] == pytest.approx(losses["fp32"], rel=0.05)
+
+
+def test_a_resumed_run_keeps_its_recipe_and_refuses_a_different_one(datasets, tmp_path):
+    """--resume continues with the run's own settings, whatever today's defaults are; a recipe
+    setting given now that differs is one clear error, before anything is written."""
+    base = dict(data=str(datasets["ao"]), out=str(tmp_path / "r"), batch_size=2, val_every=10**6)
+    train(TrainConfig(**base, steps=2, optimiser="adadelta", normalise="none"), show_progress=False)
+    saved = json.loads((tmp_path / "r/config.json").read_text())
+    for old_only in ("normalise", "crop", "schedule", "init"):  # a config from before them
+        saved.pop(old_only)
+    (tmp_path / "r/config.json").write_text(json.dumps(saved))
+    last = train(TrainConfig(**base, steps=3), resume=True, show_progress=False)
+    assert last["step"] == 3
+    cfg = json.loads((tmp_path / "r/config.json").read_text())
+    assert (cfg["optimiser"], cfg["normalise"], cfg["crop"], cfg["schedule"], cfg["steps"]) == (
+        "adadelta",
+        "none",
+        0,
+        "constant",
+        3,
+    )
+    model, _, _ = load_model(tmp_path / "r")
+    assert float(model.in_scale.min()) == float(model.in_scale.max()) == 1.0  # identity kept
+    before = (tmp_path / "r/config.json").read_bytes()
+    with pytest.raises(ValueError, match="was trained with --optimiser adadelta \\(now sgd\\)"):
+        train(TrainConfig(**base, steps=4, optimiser="sgd"), resume=True, show_progress=False)
+    assert (tmp_path / "r/config.json").read_bytes() == before
+
+
+def test_augment_auto_is_online_for_base_samples_and_refused_on_baked_data(datasets, tmp_path):
+    from dsgen.datasets import augment_dataset
+
+    base = dict(out=str(tmp_path / "x"))
+    assert TrainConfig(data=str(datasets["ao"]), **base).resolved().augment == "online"
+    baked = tmp_path / "baked"
+    augment_dataset(datasets["ao"], baked, show_progress=False)
+    assert TrainConfig(data=str(baked), **base).resolved().augment == "none"
+    with pytest.raises(ValueError, match="is augmented already .*use --augment none"):
+        TrainConfig(data=str(baked), augment="online", **base).resolved()
+    assert TrainConfig(data=str(baked), optimiser="adadelta", **base).resolved().lr == 1.0
+
+
+def test_the_train_command_has_the_trainers_defaults():
+    """One recipe: every `dsgen train` option defaults to the TrainConfig field it fills."""
+    import dataclasses
+    import inspect
+
+    from dsgen.cli import train_cmd
+
+    params = inspect.signature(train_cmd).parameters
+    fields = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    shared = set(params) & {n for n, d in fields.items() if d is not dataclasses.MISSING}
+    assert shared >= {"optimiser", "lr", "normalise", "crop", "schedule", "init", "augment"}
+    for name in shared:
+        assert params[name].default == fields[name], name

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.storage import exr
 
 # name -> (quarter turns counter-clockwise after an optional left-right flip)
 TRANSFORMS: dict[str, tuple[int, bool]] = {
@@ -65,9 +66,15 @@ def _m3(name: str) -> np.ndarray:
     return m
 
 
+def signed_permutation(v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """`v @ m.T` for a matrix of one +-1 per row: an exact reordering, no products, in v's dtype."""
+    cols = np.abs(m).argmax(1)
+    return v[..., cols] * m[np.arange(len(m)), cols].astype(v.dtype)
+
+
 def camera_vectors(v: np.ndarray, name: str) -> np.ndarray:
     """(..., 3) camera-space vectors (Ps, Ns) of the transformed rendering."""
-    return v @ _m3(name).T
+    return signed_permutation(v, _m3(name))
 
 
 def world_mirror(name: str) -> np.ndarray:
@@ -99,8 +106,8 @@ def camera(cam: dict, name: str) -> dict:
 
 
 def transform_arrays(arrays: dict[str, np.ndarray], name: str) -> dict[str, np.ndarray]:
-    """Buffers (schema names -> (H, W, C) float) as transform `name` renders them, rounded to
-    half floats as a shard stores them."""
+    """Buffers (schema names -> (H, W, C) float) as transform `name` renders them, rounded as a
+    shard stores them (half floats where they fit)."""
     A = world_mirror(name)
     out = {}
     for key, a in arrays.items():
@@ -108,10 +115,10 @@ def transform_arrays(arrays: dict[str, np.ndarray], name: str) -> dict[str, np.n
         if frame == "camera" and a.shape[-1] == 3:
             a = camera_vectors(a, name)
         elif frame == "world" and a.shape[-1] == 3:
-            a = a @ A.T
+            a = signed_permutation(a, A)
         elif frame == "image":
             a = motion(a, name)
-        out[key] = image(a, name).astype(np.float16).astype(np.float32)
+        out[key] = exr.as_stored(image(a, name))
     return out
 
 

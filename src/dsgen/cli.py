@@ -49,6 +49,9 @@ def render(
     res: Annotated[int | None, _opt("Square image size (default: the effect's, ao 512).")] = None,
     spp: Annotated[int | None, _opt("Reference spp, train and val (default: ao 64).")] = None,
     test_spp: Annotated[int | None, _opt("Reference spp, test (default: ao 1024).")] = None,
+    val_spp: Annotated[
+        int | None, _opt("Reference spp, val (default: --spp; the test spp validates quality).")
+    ] = None,
     val_fraction: Annotated[float, _opt("Share of each train scene's views kept for val.")] = 0.1,
     seed: Annotated[int, _opt("Data set seed; views derive from (seed, scene, view).")] = 0,
     shard_size: Annotated[int, _opt("Views per shard.")] = 100,
@@ -113,6 +116,7 @@ def render(
         res=res,
         spp=spp,
         test_spp=test_spp,
+        val_spp=val_spp,
         seed=seed,
         shard_size=shard_size,
         attributes=attributes,
@@ -285,21 +289,34 @@ def train_cmd(
     u0: Annotated[int | None, _opt("Kernels on level 0 (default: Table 1).")] = None,
     levels: Annotated[int | None, _opt("Levels (default: Table 1).")] = None,
     kernel: Annotated[int | None, _opt("Kernel size (default: Table 1).")] = None,
-    optimiser: Annotated[str, _opt("adadelta (paper, decay 0.9), adam or sgd.")] = "adadelta",
-    lr: Annotated[float, _opt("Learning rate (ADADELTA needs none: 1.0).")] = 1.0,
+    init: Annotated[str, _opt("Weights: he (fan-in, leaky ReLU) or torch (PyTorch's).")] = "he",
+    optimiser: Annotated[str, _opt("adam, adadelta (the paper's, decay 0.9) or sgd.")] = "adam",
+    lr: Annotated[
+        float | None, _opt("Learning rate (default: adam 0.003, adadelta 1, sgd 0.01).")
+    ] = None,
     seed: Annotated[int, _opt("Seed of weights and sample order.")] = 0,
     checkpoint_every: Annotated[int, _opt("Steps between checkpoints.")] = 200,
     val_every: Annotated[int, _opt("Steps between validation losses.")] = 200,
     workers: Annotated[int, _opt("Data-loader worker processes.")] = 0,
-    augment: Annotated[str, _opt("none, or online: random rotation/flip per sample.")] = "none",
+    augment: Annotated[
+        str, _opt("auto (online unless augmented already), online (a random flip/rotation), none.")
+    ] = "auto",
     device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "auto",
     normalise: Annotated[
         str, _opt("stats: condition inputs by the train split's mean and deviation; none: raw.")
-    ] = "none",
-    crop: Annotated[int, _opt("Train on random square crops of this size (0: whole images).")] = 0,
-    schedule: Annotated[str, _opt("Learning rate: constant, or cosine decay over --steps.")] = (
-        "constant"
+    ] = "stats",
+    crop: Annotated[
+        int, _opt("Train on random square crops of this size (0: whole images).")
+    ] = 128,
+    schedule: Annotated[str, _opt("Learning rate: cosine decay over --steps, or constant.")] = (
+        "cosine"
     ),
+    cache_mb: Annotated[
+        int, _opt("Decoded training samples kept in memory, MiB per loader process (0: none).")
+    ] = 4096,
+    precision: Annotated[
+        str, _opt("auto (fp16 on CUDA, fp32 on CPU), fp32, bf16 (AVX-512 BF16 CPUs, GPUs), fp16.")
+    ] = "auto",
     resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
 ):
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
@@ -314,6 +331,7 @@ def train_cmd(
         u0=u0,
         levels=levels,
         kernel=kernel,
+        init=init,
         optimiser=optimiser,
         lr=lr,
         seed=seed,
@@ -325,6 +343,8 @@ def train_cmd(
         normalise=normalise,
         crop=crop,
         schedule=schedule,
+        precision=precision,
+        cache_mb=cache_mb,
     )
     try:
         last = train(cfg, resume)

@@ -183,7 +183,7 @@ def same_time_budgets(
     data = ShardDataset(ds, split, loop=False, shuffle=0)
     _, arrays, _, info = next(iter(data.samples()))
     frame = timing.resize_frame(Frame.of([(arrays, info)], meta["config"]["params"], dev))
-    net_ms = timing.network_ms(model, layout.in_channels, layout.mono, dev)
+    net_ms = timing.network_ms(model, layout.in_channels, layout.per_frame, dev)
     chosen = {
         m.name: timing.same_time(m.spec, m.params, frame, net_ms)
         for m in methods

@@ -9,6 +9,7 @@ colour channel as its own example: the colour inputs' matching channel with the 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +47,11 @@ class Layout:
     def out_channels(self) -> int:
         return 1 if self.mono else REFERENCES[self.reference].channels
 
+    @property
+    def per_frame(self) -> int:
+        """Network passes per frame: a mono network runs once per reference channel (AO: 1)."""
+        return REFERENCES[self.reference].channels if self.mono else 1
+
     @staticmethod
     def of(spec: EffectSpec) -> Layout:
         return Layout(spec.inputs, spec.reference, spec.mono)
@@ -61,10 +67,11 @@ class Layout:
             ]
             y = ref[..., c : c + 1] if c is not None else ref
             x = np.concatenate(parts, -1)
+            # copies: the tensors never share memory with (possibly cached, read-only) buffers
             out.append(
                 (
-                    torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1))),
-                    torch.from_numpy(np.ascontiguousarray(y.transpose(2, 0, 1))),
+                    torch.from_numpy(np.array(x.transpose(2, 0, 1), order="C")),
+                    torch.from_numpy(np.array(y.transpose(2, 0, 1), order="C")),
                 )
             )
         return out
@@ -90,13 +97,18 @@ def input_statistics(ds: Path, samples: int = 64) -> tuple[torch.Tensor, torch.T
     return mean.float(), torch.where(std > 1e-6, std, torch.ones_like(std)).float()
 
 
-def random_crop(x: torch.Tensor, y: torch.Tensor, size: int, rng: np.random.Generator):
-    """The same random size x size window of an example's input (C_in, H, W) and target."""
-    h, w = x.shape[-2:]
+def random_crop(
+    arrays: dict[str, np.ndarray], ref: np.ndarray, size: int, rng: np.random.Generator
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The same random size x size window of a sample's (H, W, C) buffers and reference. Cut
+    before the dihedral transform, which then works on a quarter of the pixels (128 of 256): a
+    window of a transformed image is a transformed window, per-pixel vector maps do not care."""
+    h, w = ref.shape[:2]
     if size >= min(h, w):
-        return x, y
+        return arrays, ref
     i, j = int(rng.integers(h - size + 1)), int(rng.integers(w - size + 1))
-    return x[..., i : i + size, j : j + size], y[..., i : i + size, j : j + size]
+    window = (slice(i, i + size), slice(j, j + size))
+    return {k: a[window] for k, a in arrays.items()}, ref[window]
 
 
 def online_transforms(spec: EffectSpec) -> tuple[str, ...]:
@@ -122,6 +134,7 @@ class ShardDataset(IterableDataset):
         loop: bool = True,
         shuffle: int = 32,
         crop: int = 0,
+        cache_mb: int = 0,
     ):
         self.ds = Path(ds)
         meta = manifest.read(self.ds)
@@ -132,6 +145,7 @@ class ShardDataset(IterableDataset):
             raise ValueError(f"'{ds}' has no {split} samples")
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
         self.seed, self.loop, self.shuffle, self.crop = seed, loop, shuffle, crop
+        self.cache_bytes, self._cache, self._cached_bytes = cache_mb << 20, {}, 0
 
     def samples(self, epoch: int = 0):
         """Decoded (key, arrays, reference, meta) of this worker's share of one pass.
@@ -149,10 +163,31 @@ class ShardDataset(IterableDataset):
         by_shard = len(order) >= parts
         index = 0
         for i in order[part::parts] if by_shard else order:
-            for key, members in read_samples(self.ds / self.shards[i]):
+            for key, *sample in self._shard(i):
                 if by_shard or index % parts == part:
-                    yield (key, *decode(members))
+                    yield (key, *sample)
                 index += 1
+
+    def _shard(self, i: int) -> Iterable:
+        """A shard's decoded samples, kept in memory (read-only) while they fit `cache_mb`: an
+        epoch after the first decodes nothing (EXR decoding is half a CPU step's time)."""
+        if i in self._cache:
+            return self._cache[i]
+        decoded = (
+            (key, *decode(members)) for key, members in read_samples(self.ds / self.shards[i])
+        )
+        if self._cached_bytes >= self.cache_bytes:
+            return decoded
+        kept = list(decoded)
+        size = 0
+        for _, arrays, ref, _ in kept:
+            for a in (*arrays.values(), ref):
+                a.setflags(write=False)
+                size += a.nbytes
+        if self._cached_bytes + size <= self.cache_bytes:
+            self._cache[i] = kept
+            self._cached_bytes += size
+        return kept
 
     def __iter__(self):
         info = get_worker_info()
@@ -160,13 +195,15 @@ class ShardDataset(IterableDataset):
         buffer, epoch = [], 0
         while True:
             for _, arrays, ref, meta in self.samples(epoch):
+                if self.crop:
+                    arrays, ref = random_crop(arrays, ref, self.crop, rng)
                 name = self.transforms[rng.integers(len(self.transforms))]
                 if name != "id":
                     both, _ = augment.transform({**arrays, self.layout.reference: ref}, meta, name)
                     ref = both.pop(self.layout.reference)
                     arrays = both
                 for example in self.layout.examples(arrays, ref):
-                    buffer.append(random_crop(*example, self.crop, rng) if self.crop else example)
+                    buffer.append(example)
                     if len(buffer) >= max(1, self.shuffle):
                         yield buffer.pop(rng.integers(len(buffer)))
             epoch += 1

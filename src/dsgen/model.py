@@ -19,6 +19,7 @@ from torch import nn
 
 SLOPE = 0.01
 """Leaky ReLU slope for negative values (Maas et al.)."""
+INITS = ("he", "torch")
 
 
 class Step(nn.Module):
@@ -35,8 +36,10 @@ class Step(nn.Module):
 class DeepShader(nn.Module):
     """(B, C_in, H, W) -> (B, C_out, H, W); any H, W (padded inside to a multiple of 2^(L-1))."""
 
-    def __init__(self, cin: int, cout: int, u0: int, levels: int, kernel: int):
+    def __init__(self, cin: int, cout: int, u0: int, levels: int, kernel: int, init: str = "he"):
         super().__init__()
+        if init not in INITS:
+            raise ValueError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
         if levels < 1 or u0 < 1 or kernel < 1 or kernel % 2 == 0:
             raise ValueError(
                 f"need levels >= 1, u0 >= 1 and an odd kernel, got {levels}, {u0}, {kernel}"
@@ -55,6 +58,8 @@ class DeepShader(nn.Module):
         )
         top = width[0] + (width[1] if levels > 1 else 0)
         self.out = Step(top, cout, kernel, 1)
+        if init == "he":
+            self.apply(_he)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
@@ -74,6 +79,15 @@ class DeepShader(nn.Module):
         if self.levels == 1:
             x = self.out(x)
         return x[..., :h, :w]
+
+
+def _he(m: nn.Module) -> None:
+    """He et al.'s fan-in init for leaky ReLUs, per group: each step keeps its input's variance.
+    PyTorch's default (a = sqrt(5)) shrinks it ~6x a step, so the 11 steps through the coarse
+    levels start silent and learn last: the long-range part of the shading."""
+    if isinstance(m, nn.Conv2d):
+        nn.init.kaiming_normal_(m.weight, a=SLOPE, nonlinearity="leaky_relu")
+        nn.init.zeros_(m.bias)
 
 
 def parameter_count(model: nn.Module) -> int:

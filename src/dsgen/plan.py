@@ -41,6 +41,9 @@ class RenderConfig:
     """Reference spp for train and val; None means the effect's default."""
     test_spp: int | None = None
     """Reference spp for test; None means the effect's default."""
+    val_spp: int | None = None
+    """Reference spp for val; None: the train spp. Validation against references as noisy as
+    the train ones is capped by their noise; the test spp makes it measure quality."""
     seed: int = 0
     """Data set seed; every view's randomness derives from (seed, scene, view index)."""
     shard_size: int = 100
@@ -64,6 +67,7 @@ class RenderConfig:
             ("test-views", self.test_views, 0),
             ("spp", self.spp, 1),
             ("test-spp", self.test_spp, 1),
+            ("val-spp", self.val_spp, 1),
             ("res", self.res, 8),
             ("shard-size", self.shard_size, 1),
         ):
@@ -87,6 +91,7 @@ class RenderConfig:
             res=self.res or spec.resolution,
             spp=self.spp or spec.spp,
             test_spp=self.test_spp or spec.test_spp,
+            val_spp=self.val_spp or self.spp or spec.spp,
             texture_prob=spec.texture_prob if self.texture_prob is None else self.texture_prob,
             scenes=tuple(s.strip() for s in self.scenes),
             params=params,
@@ -161,7 +166,7 @@ def plan(cfg: RenderConfig, recipes: list[Recipe]) -> list[Task]:
     tasks = []
     for recipe in recipes:
         for split, views in split_views(cfg, recipe).items():
-            spp = cfg.test_spp if split == "test" else cfg.spp
+            spp = {"test": cfg.test_spp, "val": cfg.val_spp}.get(split, cfg.spp)
             for start in range(views.start, views.stop, cfg.shard_size):
                 count = min(cfg.shard_size, views.stop - start)
                 tasks.append(Task(split, recipe.name, start, count, spp))
@@ -173,6 +178,7 @@ def save_config(out: Path, cfg: RenderConfig) -> None:
     path = out / "render.json"
     if path.exists():
         old = json.loads(path.read_text())
+        old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
         if old != cfg.to_json():
             diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
             raise ValueError(

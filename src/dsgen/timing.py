@@ -49,11 +49,12 @@ def resize_frame(frame: Frame, height: int = HEIGHT, width: int = WIDTH) -> Fram
     return Frame(buffers, K, frame.to_world[:1], frame.effect_params, frame.views[:1])
 
 
-def network_ms(model: torch.nn.Module, in_channels: int, mono: bool, device: torch.device) -> float:
-    """The network's time for one 768 x 512 frame; mono networks run on the three colour channels
-    at once (a batch of three), as Table 1 times them."""
-    x = torch.zeros(3 if mono else 1, in_channels, HEIGHT, WIDTH, device=device)
-    model = model.to(device).eval()
+def network_ms(model: torch.nn.Module, in_channels: int, batch: int, device: torch.device) -> float:
+    """The network's time for one 768 x 512 frame: `batch` passes at once (a mono network's colour
+    channels, Layout.per_frame), channels-last as the trainer runs it."""
+    x = torch.zeros(batch, in_channels, HEIGHT, WIDTH, device=device)
+    x = x.contiguous(memory_format=torch.channels_last)
+    model = model.to(device, memory_format=torch.channels_last).eval()
     return time_ms(lambda: model(x), device)
 
 

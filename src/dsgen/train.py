@@ -11,6 +11,7 @@ import csv
 import dataclasses
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,12 +22,15 @@ from torch.utils.data import DataLoader
 from dsgen.effects import get_effect
 from dsgen.loader import Layout, ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
-from dsgen.model import DeepShader, parameter_count
+from dsgen.model import INITS, DeepShader, parameter_count
 from dsgen.storage import manifest
 
-OPTIMISERS = ("adadelta", "adam", "sgd")
+OPTIMISERS = ("adam", "adadelta", "sgd")
+LEARNING_RATES = {"adam": 3e-3, "adadelta": 1.0, "sgd": 1e-2}
+"""Default learning rates: Adam's measured best for these networks; ADADELTA needs none (1)."""
 NORMALISE = ("none", "stats")
 SCHEDULES = ("constant", "cosine")
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 
 
 @dataclass(frozen=True)
@@ -45,26 +49,35 @@ class TrainConfig:
     """Kernels on level 0; None: the effect's Table 1 value."""
     levels: int | None = None
     kernel: int | None = None
-    optimiser: str = "adadelta"
-    """adadelta (paper: decay 0.9, no learning rate to tune), adam or sgd."""
-    lr: float = 1.0
+    init: str = "he"
+    """Weights: 'he' (fan-in for leaky ReLUs, keeps every level alive) or 'torch' (PyTorch's)."""
+    optimiser: str = "adam"
+    """adam (measured best), adadelta (the paper's: decay 0.9) or sgd (momentum 0.9)."""
+    lr: float | None = None
+    """None: the optimiser's default (LEARNING_RATES)."""
     seed: int = 0
     checkpoint_every: int = 200
     val_every: int = 200
     val_batches: int = 4
     workers: int = 0
     """Data-loader worker processes (0: decode in the training process)."""
-    augment: str = "none"
-    """'none' or 'online' (random dihedral transform per sample, as `dsgen augment` bakes)."""
+    augment: str = "auto"
+    """'online' (a random dihedral transform per sample, as `dsgen augment` bakes), 'none', or
+    'auto': online unless the data set is augmented already."""
     device: str = "auto"
     """'auto' (cuda if available, else cpu), 'cpu' or 'cuda'."""
-    normalise: str = "none"
+    normalise: str = "stats"
     """'stats': inputs conditioned per channel by the train split's mean and deviation (kept in
     the network, so shade and ONNX apply them); 'none': raw buffers as the paper feeds them."""
-    crop: int = 0
+    crop: int = 128
     """Train on random crop x crop windows (0: whole images, as the paper)."""
-    schedule: str = "constant"
+    schedule: str = "cosine"
     """Learning rate: 'constant', or 'cosine' decay to 0 over `steps`."""
+    cache_mb: int = 4096
+    """Decoded training samples kept in memory, per loader process (0: decode every epoch)."""
+    precision: str = "auto"
+    """Autocast of the forward pass: 'auto' (fp16 with loss scaling on CUDA, fp32 on CPU),
+    'fp32', 'bf16' (CPUs with AVX-512 BF16 / AMX, and GPUs) or 'fp16' (CUDA only)."""
 
     def resolved(self) -> TrainConfig:
         meta = manifest.read(Path(self.data))
@@ -81,20 +94,76 @@ class TrainConfig:
         for name, value, known in (
             ("--normalise", self.normalise, NORMALISE),
             ("--schedule", self.schedule, SCHEDULES),
+            ("--precision", self.precision, PRECISIONS),
+            ("--init", self.init, INITS),
         ):
             if value not in known:
                 raise ValueError(f"{name} must be one of {', '.join(known)}, got {value!r}")
+        if self.precision == "fp16" and pick_device(self.device).type != "cuda":
+            raise ValueError("--precision fp16 needs a CUDA device; on CPU use bf16 or fp32")
+        if self.cache_mb < 0:
+            raise ValueError(f"--cache-mb must be >= 0, got {self.cache_mb}")
         if self.crop < 0:
             raise ValueError(f"--crop must be >= 0 pixels, got {self.crop}")
-        if self.augment not in ("none", "online"):
-            raise ValueError(f"--augment must be none or online, got {self.augment!r}")
+        if self.augment not in ("auto", "none", "online"):
+            raise ValueError(f"--augment must be auto, none or online, got {self.augment!r}")
+        baked = meta.get("augmentation")
+        if baked and self.augment == "online":
+            raise ValueError(
+                f"--augment online: '{self.data}' is augmented already "
+                f"({', '.join(baked['transforms'])}); use --augment none"
+            )
+        if self.lr is not None and not self.lr > 0:
+            raise ValueError(f"--lr must be > 0, got {self.lr}")
         return dataclasses.replace(
             self,
             data=str(Path(self.data).resolve()),
             u0=self.u0 or spec.u0,
             levels=self.levels or spec.levels,
             kernel=self.kernel or spec.kernel,
+            lr=self.lr or LEARNING_RATES[self.optimiser],
+            augment=("none" if baked else "online") if self.augment == "auto" else self.augment,
         )
+
+
+CONTINUATION = (
+    "data",
+    "out",
+    "steps",
+    "checkpoint_every",
+    "val_every",
+    "val_batches",
+    "workers",
+    "device",
+    "cache_mb",
+    "precision",
+)
+"""Settings a resumed run takes from its new call; the rest is its recipe, kept from the run."""
+LEGACY = {"normalise": "none", "crop": 0, "schedule": "constant", "init": "torch"}
+"""What a config.json from before a setting existed meant by leaving it out."""
+
+
+def saved_config(d: dict) -> TrainConfig:
+    """A run's config.json as a TrainConfig, settings it predates at their old meaning."""
+    return TrainConfig(**{**LEGACY, **d})
+
+
+def resumed(cfg: TrainConfig, saved: TrainConfig) -> TrainConfig:
+    """The saved recipe with this call's continuation settings. A recipe setting given now that
+    differs from the run's is refused: resuming never silently changes how a run trains."""
+    default = TrainConfig(data=cfg.data, out=cfg.out)
+    clash = [
+        f"--{f.name.replace('_', '-')} {getattr(saved, f.name)} (now {getattr(cfg, f.name)})"
+        for f in dataclasses.fields(cfg)
+        if f.name not in CONTINUATION
+        and getattr(cfg, f.name) not in (getattr(default, f.name), getattr(saved, f.name))
+    ]
+    if clash:
+        raise ValueError(
+            f"'{cfg.out}' was trained with {', '.join(clash)}; a resumed run keeps its recipe "
+            "(choose another --out to change it)"
+        )
+    return dataclasses.replace(saved, **{k: getattr(cfg, k) for k in CONTINUATION})
 
 
 def pick_device(name: str) -> torch.device:
@@ -103,11 +172,20 @@ def pick_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype of a --precision on a device; None: full fp32."""
+    if precision == "auto":
+        precision = "fp16" if device.type == "cuda" else "fp32"
+    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+
+
 def build(cfg: TrainConfig) -> tuple[DeepShader, Layout]:
     """The network for a resolved config and the data set's effect."""
     spec = get_effect(manifest.read(Path(cfg.data))["effect"])
     layout = Layout.of(spec)
-    model = DeepShader(layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel)
+    model = DeepShader(
+        layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
+    )
     return model, layout
 
 
@@ -180,7 +258,7 @@ def load_model(run: Path, device: str = "cpu") -> tuple[DeepShader, Layout, Trai
     if not (run / "checkpoint.pt").is_file():
         raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
     state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
-    cfg = TrainConfig(**state["config"])
+    cfg = saved_config(state["config"])
     model, layout = build(cfg)
     _load_weights(model, state["model"])
     return model.eval(), layout, cfg
@@ -224,17 +302,19 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-    cfg = cfg.resolved()
-    device = pick_device(cfg.device)
-    rank, world = distributed(device)
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", rank % torch.cuda.device_count())
     run = Path(cfg.out)
     if run.exists() and not run.is_dir():
         raise ValueError(f"--out '{run}' is a file; expected a folder")
     saved = run / "config.json"
     if saved.exists() and not resume:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
+    if saved.exists():
+        cfg = resumed(cfg, saved_config(json.loads(saved.read_text())))
+    cfg = cfg.resolved()
+    device = pick_device(cfg.device)
+    rank, world = distributed(device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", rank % torch.cuda.device_count())
     if world > 1:
         torch.distributed.barrier()  # every rank checked before rank 0 writes
     if rank == 0:
@@ -244,7 +324,8 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     # ---------------- network, optimiser, data ----------------
     torch.manual_seed(cfg.seed)
     model, layout = build(cfg)
-    model.to(device)
+    model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
+    amp = autocast_dtype(cfg.precision, device)
     if cfg.normalise == "stats":
         shift, scale = input_statistics(Path(cfg.data))
         model.in_shift.copy_(shift)
@@ -261,7 +342,12 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         net = torch.nn.parallel.DistributedDataParallel(model)
     loss_fn = get_loss(cfg.loss)
     train_ds = ShardDataset(
-        Path(cfg.data), "train", cfg.augment == "online", cfg.seed + step, crop=cfg.crop
+        Path(cfg.data),
+        "train",
+        cfg.augment == "online",
+        cfg.seed + step,
+        crop=cfg.crop,
+        cache_mb=cfg.cache_mb,
     )
     schedule = None
     if cfg.schedule == "cosine":
@@ -270,12 +356,21 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             optimiser,
             lambda s: 0.5 * (1 + math.cos(math.pi * min(s + done, cfg.steps) / cfg.steps)),
         )
-    has_val = any(s["path"].startswith("val/") for s in manifest.read(Path(cfg.data))["shards"])
+    meta = manifest.read(Path(cfg.data))
+    has_val = any(s["path"].startswith("val/") for s in meta["shards"])
+    val_spp, test_spp = meta["spp"]["val"], meta["spp"]["test"]
+    if has_val and rank == 0 and val_spp < test_spp:
+        print(
+            f"note: val references have {val_spp} spp (test {test_spp}); their noise caps the "
+            "validation loss, `dsgen evaluate --split test` measures quality "
+            "(render with --val-spp to validate against cleaner ones)",
+            file=sys.stderr,
+        )
     val_ds = ShardDataset(Path(cfg.data), "val", seed=1234, loop=False) if has_val else None
     if rank:
         val_ds = None
     batches = _batches(train_ds, cfg)
-    scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
+    scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     log = Log(run) if rank == 0 else None
     last = {"step": step, "params": parameter_count(model)}
 
@@ -291,9 +386,10 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         t0, seen = time.perf_counter(), 0
         while step < cfg.steps:
             x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
-            x, y = x.to(device), y.to(device)
-            with torch.autocast(device.type, enabled=device.type == "cuda"):
-                loss = loss_fn(net(x), y)
+            x, y = x.to(device, memory_format=torch.channels_last), y.to(device)
+            with torch.autocast(device.type, dtype=amp, enabled=amp is not None):
+                pred = net(x)
+            loss = loss_fn(pred.float(), y)
             optimiser.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
             scaler.step(optimiser)
@@ -317,7 +413,12 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
                 log.write(last)
             if val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
                 log.write(
-                    {"step": step, "split": "val", **validate(model, val_ds, cfg, loss_fn, device)}
+                    {
+                        "step": step,
+                        "split": "val",
+                        "val_spp": val_spp,
+                        **validate(model, val_ds, cfg, loss_fn, device),
+                    }
                 )
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
                 save_checkpoint(run, model, optimiser, step, cfg, elapsed)

@@ -182,7 +182,10 @@ SPEC = BaselineSpec(
     shade=shade,
     reads=("Ns", "Ps", "mask"),
     presets={"high": {"slices": 8, "steps": 16}, "raw": {"blur": 0}},
-    ladder=(
+    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
+        {"slices": 1, "steps": 2, "blur": 0},
+        {"slices": 1, "steps": 2, "blur": 1},
+        {"slices": 1, "steps": 2},
         {"slices": 1, "steps": 4},
         {"slices": 2, "steps": 4},
         {"slices": 2, "steps": 8},

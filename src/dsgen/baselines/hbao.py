@@ -113,7 +113,10 @@ SPEC = BaselineSpec(
     shade=shade,
     reads=("Ns", "Ps", "mask"),
     presets={"paper": {"directions": 16, "steps": 24}, "raw": {"blur": 0}},
-    ladder=(
+    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
+        {"directions": 2, "steps": 2, "blur": 0},
+        {"directions": 2, "steps": 2},
+        {"directions": 2, "steps": 4},
         {"directions": 4, "steps": 4},
         {"directions": 4, "steps": 8},
         {"directions": 8, "steps": 8},

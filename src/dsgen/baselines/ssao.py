@@ -131,5 +131,9 @@ SPEC = BaselineSpec(
     shade=shade,
     reads=("Ns", "Ps", "mask"),
     presets={"learnopengl": {"samples": 64}, "raw": {"blur": 0}},
-    ladder=tuple({"samples": n} for n in (4, 8, 12, 16, 24, 32, 48, 64)),
+    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
+        {"samples": 2, "blur": 0},
+        {"samples": 2, "blur": 1},
+        *({"samples": n} for n in (2, 4, 8, 12, 16, 24, 32, 48, 64)),
+    ),
 )

@@ -1,4 +1,6 @@
-"""Half-float EXR encoding of named buffers, to and from bytes (for tar members)."""
+"""Half-float EXR encoding of named buffers, to and from bytes (for tar members). A buffer with a
+value beyond half's range (65504: a light source seen directly) is stored in 32-bit floats
+rather than as infinity."""
 
 from __future__ import annotations
 
@@ -10,11 +12,21 @@ import OpenEXR
 from dsgen.schema import Buffer
 
 _COMPRESSION = OpenEXR.ZIP_COMPRESSION
+HALF_MAX = float(np.finfo(np.float16).max)
+
+
+def fits_half(a: np.ndarray) -> bool:
+    """Whether every finite value of `a` survives rounding to a half float (|x| <= 65504)."""
+    return not np.any(np.abs(a[np.isfinite(a)]) > HALF_MAX)
+
+
+def as_stored(a: np.ndarray) -> np.ndarray:
+    """`a` in float32 as `encode` stores it: rounded to half floats where it fits them."""
+    return a.astype(np.float16).astype(np.float32) if fits_half(a) else a.astype(np.float32)
 
 
 def encode(buffers: list[Buffer], arrays: dict[str, np.ndarray], half: bool = True) -> bytes:
     """EXR bytes holding each buffer's (H, W, C) array under its schema channel names."""
-    dtype = np.float16 if half else np.float32
     channels = {}
     for b in buffers:
         a = np.asarray(arrays[b.name])
@@ -22,6 +34,7 @@ def encode(buffers: list[Buffer], arrays: dict[str, np.ndarray], half: bool = Tr
             a = a[..., None]
         if a.shape[-1] != b.channels:
             raise ValueError(f"{b.name}: expected {b.channels} channels, got {a.shape[-1]}")
+        dtype = np.float16 if half and fits_half(a) else np.float32
         for i, name in enumerate(b.exr_channels):
             channels[name] = np.ascontiguousarray(a[..., i], dtype=dtype)
     header = {"compression": _COMPRESSION, "type": OpenEXR.scanlineimage}

@@ -40,7 +40,11 @@ def write(
     manifest = {
         "effect": config["effect"],
         "resolution": [config["res"], config["res"]],
-        "spp": {"train": config["spp"], "val": config["spp"], "test": config["test_spp"]},
+        "spp": {
+            "train": config["spp"],
+            "val": config.get("val_spp", config["spp"]),
+            "test": config["test_spp"],
+        },
         "seed": config["seed"],
         "attributes": {b.name: b.exr_channels for b in attributes},
         "attribute_frames": {b.name: b.frame for b in attributes},
