@@ -162,6 +162,19 @@ def test_evaluate_shade_and_export(datasets, tmp_path):
         np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-4, atol=1e-5)
 
 
+def test_colour_inputs_are_not_conditioned(datasets):
+    """dof reads DfocalB, Ds and L (mono: one channel): L keeps the identity whatever its
+    range, the geometric channels get their own mean and deviation."""
+    from dsgen.loader import input_statistics
+
+    layout = Layout.of(EFFECTS["dof"])
+    assert layout.colour_channels() == [False, False, True]
+    assert Layout.of(EFFECTS["ao"]).colour_channels() == [False] * 6
+    shift, scale = input_statistics(datasets["dof"])
+    assert float(shift[2]) == 0.0 and float(scale[2]) == 1.0
+    assert float(shift[1]) > 0 and float(scale[1]) != 1.0  # Ds: depth in front of the camera
+
+
 def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, tmp_path):
     import onnxruntime
 

@@ -47,6 +47,14 @@ class Layout:
     def out_channels(self) -> int:
         return 1 if self.mono else REFERENCES[self.reference].channels
 
+    def colour_channels(self) -> list[bool]:
+        """Per network input channel: whether it comes from a colour buffer."""
+        return [
+            is_colour(n)
+            for n in self.inputs
+            for _ in range(1 if self.mono and is_colour(n) else ATTRIBUTES[n].channels)
+        ]
+
     @property
     def per_frame(self) -> int:
         """Network passes per frame: a mono network runs once per reference channel (AO: 1)."""
@@ -80,7 +88,9 @@ class Layout:
 def input_statistics(ds: Path, samples: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
     """Per network input channel (C_in,), the mean and standard deviation over surface pixels of
     the first `samples` train samples (in shard order): the conditioning `train` stores in the
-    network. Constant channels get scale 1."""
+    network. Colour channels (L, Ldiff, Rdiff, ...) keep the identity: they are already in the
+    output's units, and a few lights seen directly (L ~ 1e5) would set their deviation to ~25
+    and hide the image from the network. Constant channels get scale 1."""
     data = ShardDataset(ds, "train", loop=False, shuffle=0)
     sums, squares, count = 0.0, 0.0, 0
     for n, (_, arrays, ref, _) in enumerate(data.samples()):
@@ -94,7 +104,9 @@ def input_statistics(ds: Path, samples: int = 64) -> tuple[torch.Tensor, torch.T
         raise ValueError(f"'{ds}' has no surface pixels in its train split")
     mean = sums / count
     std = (squares / count - mean * mean).clamp_min(0).sqrt()
-    return mean.float(), torch.where(std > 1e-6, std, torch.ones_like(std)).float()
+    std = torch.where(std > 1e-6, std, torch.ones_like(std))
+    colour = torch.tensor(data.layout.colour_channels())
+    return torch.where(colour, 0.0, mean).float(), torch.where(colour, 1.0, std).float()
 
 
 def random_crop(
