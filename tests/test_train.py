@@ -95,22 +95,26 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     assert after < 0.5 * before, (before, after)
 
 
-def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path):
+@pytest.mark.parametrize("effect", ["dof", "mb"])  # mb: motion F is computed, not reordered
+def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect):
+    """Both the generic transform and the loader's (stored=True: no re-rounding of reordered
+    buffers) give exactly the tensors of `dsgen augment`'s baked samples."""
     from dsgen.datasets import augment_dataset
 
-    augment_dataset(datasets["dof"], tmp_path / "dof6", show_progress=False)
-    layout = Layout.of(EFFECTS["dof"])
-    base = {k: decode(m) for k, m in read_samples(datasets["dof"] / "train/tr-000000.tar")}
-    baked = {k: decode(m) for k, m in read_samples(tmp_path / "dof6/train/tr-000000.tar")}
+    augment_dataset(datasets[effect], tmp_path / "six", show_progress=False)
+    layout = Layout.of(EFFECTS[effect])
+    base = {k: decode(m) for k, m in read_samples(datasets[effect] / "train/tr-000000.tar")}
+    baked = {k: decode(m) for k, m in read_samples(tmp_path / "six/train/tr-000000.tar")}
     for key, (arrays, ref, meta) in base.items():
         for name in augment.PAPER_SIX:
-            both, _ = augment.transform({**arrays, "RGB": ref}, meta, name)
-            ref_t = both.pop("RGB")
-            b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
-            for (x1, y1), (x2, y2) in zip(
-                layout.examples(both, ref_t), layout.examples(b_arrays, b_ref), strict=True
-            ):
-                assert torch.equal(x1, x2) and torch.equal(y1, y2)
+            for stored in (False, True):
+                both, _ = augment.transform({**arrays, "RGB": ref}, meta, name, stored)
+                ref_t = both.pop("RGB")
+                b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
+                for (x1, y1), (x2, y2) in zip(
+                    layout.examples(both, ref_t), layout.examples(b_arrays, b_ref), strict=True
+                ):
+                    assert torch.equal(x1, x2) and torch.equal(y1, y2)
 
 
 def test_loader_splits_shards_across_ranks(datasets, monkeypatch):

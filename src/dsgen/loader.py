@@ -211,7 +211,9 @@ class ShardDataset(IterableDataset):
                     arrays, ref = random_crop(arrays, ref, self.crop, rng)
                 name = self.transforms[rng.integers(len(self.transforms))]
                 if name != "id":
-                    both, _ = augment.transform({**arrays, self.layout.reference: ref}, meta, name)
+                    both, _ = augment.transform(
+                        {**arrays, self.layout.reference: ref}, meta, name, stored=True
+                    )
                     ref = both.pop(self.layout.reference)
                     arrays = both
                 for example in self.layout.examples(arrays, ref):
