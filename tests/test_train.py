@@ -282,6 +282,11 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
         (["--schedule", "step"], "--schedule must be one of constant, cosine"),
         (["--crop", "-4"], "--crop must be >= 0 pixels"),
         (["--precision", "fp16", "--device", "cpu"], "--precision fp16 needs a CUDA device"),
+        (["--precision", "fp8"], "--precision must be one of auto, fp32, bf16, fp16"),
+        (["--init", "xavier"], "--init must be one of he, torch, got 'xavier'"),
+        (["--lr", "0"], "--lr must be > 0, got 0.0"),
+        (["--cache-mb", "-1"], "--cache-mb must be >= 0, got -1"),
+        (["--augment", "sideways"], "--augment must be auto, none or online"),
     ],
 )
 def test_train_command_refuses_bad_options(datasets, tmp_path, args, message):
@@ -387,3 +392,17 @@ def test_the_train_command_has_the_trainers_defaults():
     assert shared >= {"optimiser", "lr", "normalise", "crop", "schedule", "init", "augment"}
     for name in shared:
         assert params[name].default == fields[name], name
+
+
+def test_train_command_refuses_to_resume_with_another_recipe(datasets, tmp_path):
+    from typer.testing import CliRunner
+
+    from dsgen.cli import app
+
+    out = tmp_path / "r"
+    base = ["train", str(datasets["ao"]), "--out", str(out), "--batch-size", "2"]
+    assert CliRunner().invoke(app, [*base, "--steps", "1"]).exit_code == 0
+    before = (out / "config.json").read_bytes()
+    r = CliRunner().invoke(app, [*base, "--steps", "2", "--resume", "--optimiser", "sgd"])
+    assert r.exit_code == 2 and "was trained with --optimiser adam (now sgd)" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and (out / "config.json").read_bytes() == before

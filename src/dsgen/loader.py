@@ -41,7 +41,7 @@ class Layout:
 
     @property
     def in_channels(self) -> int:
-        return sum(1 if self.mono and is_colour(n) else ATTRIBUTES[n].channels for n in self.inputs)
+        return len(self.colour_channels())
 
     @property
     def out_channels(self) -> int:

@@ -326,13 +326,14 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     model, layout = build(cfg)
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
     amp = autocast_dtype(cfg.precision, device)
-    if cfg.normalise == "stats":
+    optimiser = _optimiser(cfg, model.parameters())
+    step, before_s = 0, 0.0
+    resuming = resume and (run / "checkpoint.pt").exists()
+    if cfg.normalise == "stats" and not resuming:  # a checkpoint holds its own statistics
         shift, scale = input_statistics(Path(cfg.data))
         model.in_shift.copy_(shift)
         model.in_scale.copy_(scale)
-    optimiser = _optimiser(cfg, model.parameters())
-    step, before_s = 0, 0.0
-    if resume and (run / "checkpoint.pt").exists():
+    if resuming:
         state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
         _load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
