@@ -30,7 +30,7 @@ def per_view(effect: str, tmp: Path) -> tuple[float, float, int]:
     from dsgen.effects import get_effect
     from dsgen.plan import RenderConfig
     from dsgen.render.run import render_dataset
-    from dsgen.storage.shards import read_samples
+    from dsgen.render.worker import TIMING_DIR
 
     def run(views: int, out: Path):
         cfg = RenderConfig(
@@ -46,12 +46,12 @@ def per_view(effect: str, tmp: Path) -> tuple[float, float, int]:
 
     run(1, tmp / f"{effect}-warm")
     report = run(VIEWS, tmp / effect)
-    metas = [
-        json.loads(m["json"])
-        for shard in sorted((tmp / effect).rglob("*.tar"))
-        for _, m in read_samples(shard)
+    timings = [
+        t
+        for sidecar in sorted((tmp / effect / TIMING_DIR).rglob("*.json"))
+        for t in json.loads(sidecar.read_text()).values()
     ]
-    reference = np.mean([m["timing"]["reference_s"] for m in metas])
+    reference = np.mean([t["reference_s"] for t in timings])
     return report.wall_s / VIEWS, float(reference), get_effect(effect).spp
 
 

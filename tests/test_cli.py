@@ -75,12 +75,6 @@ def members_by_key(out: Path) -> dict[str, dict[str, bytes]]:
     return {k: m for p in sorted(out.rglob("*.tar")) for k, m in read_samples(p)}
 
 
-def without_timing(j: bytes) -> dict:
-    d = json.loads(j)
-    d.pop("timing")
-    return d
-
-
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory, recipes, mi) -> Path:
     out = tmp_path_factory.mktemp("ds") / "ao"
@@ -112,7 +106,7 @@ def test_sample_json_holds_provenance_and_intrinsics(dataset):
         assert info["scene"] in ("yard", "depot") and key == f"{info['scene']}-{info['view']:06d}"
         assert info["spp"] == (8 if info["split"] == "test" else 4)
         assert info["effect_params"] == {"radius": 1.0, "weighting": "cosine"}
-        assert set(info["timing"]) == {"view_s", "attributes_s", "reference_s"}
+        assert "timing" not in info  # shard bytes do not depend on the machine's speed
         cam = info["camera"]
         K, to_world = np.array(cam["K"]), np.array(cam["to_world"])
         assert cam["width"] == cam["height"] == 16 and cam["fov_deg"] == 50.0
@@ -127,17 +121,21 @@ def test_sample_json_holds_provenance_and_intrinsics(dataset):
 
 
 def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
-    """A second render in a fresh process with one thread gives identical EXR bytes."""
+    """A second render in a fresh process with one thread gives identical shard bytes; the
+    render seconds are beside them, in timing/<split>/<shard>.json."""
     out = tmp_path / "again"
     cmd = [sys.executable, "-m", "dsgen.cli"]
     cmd += render_args(out, recipes, "--attributes", "all", "--threads", "1")
     subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "COLUMNS": "80"})
-    a, b = members_by_key(dataset), members_by_key(out)
-    assert a.keys() == b.keys()
-    for key in a:
-        assert a[key]["attrs.exr"] == b[key]["attrs.exr"], key
-        assert a[key]["ref.exr"] == b[key]["ref.exr"], key
-        assert without_timing(a[key]["json"]) == without_timing(b[key]["json"])
+    shards = sorted(p.relative_to(dataset) for p in dataset.rglob("*.tar"))
+    assert shards == sorted(p.relative_to(out) for p in out.rglob("*.tar"))
+    for rel in shards:
+        assert (dataset / rel).read_bytes() == (out / rel).read_bytes(), rel
+    for rel in shards:
+        timing = json.loads((out / "timing" / rel.with_suffix(".json")).read_text())
+        assert list(timing) == [k for k, _ in read_samples(out / rel)]
+        for t in timing.values():
+            assert set(t) == {"view_s", "attributes_s", "reference_s"} and t["view_s"] >= 0
 
 
 def test_different_views_have_different_cameras(dataset):

@@ -47,25 +47,15 @@ def sequential(recipe, tmp_path_factory):
     return out
 
 
-def without_timing(out: Path) -> dict[str, bytes]:
-    """Shard bytes but for each sample json's timing, which measures wall time."""
-    import json
-
-    from dsgen.storage.shards import read_samples
-
-    result = {}
-    for p in sorted(out.rglob("*.tar")):
-        for key, m in read_samples(p):
-            meta = json.loads(m["json"])
-            meta.pop("timing")
-            result[key] = (m["attrs.exr"], m["ref.exr"], json.dumps(meta, sort_keys=True))
-    return result
+def shard_bytes(out: Path) -> dict[str, bytes]:
+    """Every shard's bytes (the render seconds are kept out of the shards)."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*.tar"))}
 
 
 def test_two_worker_processes_write_the_sequential_bytes(recipe, sequential, tmp_path):
     out = tmp_path / "w2"
     subprocess.run(args(recipe, out, "--workers", "2"), check=True, capture_output=True)
-    assert without_timing(out) == without_timing(sequential)
+    assert shard_bytes(out) == shard_bytes(sequential)
     assert (out / "dataset.json").exists()
 
 
@@ -88,7 +78,7 @@ def test_a_ray_cluster_writes_the_sequential_bytes(recipe, sequential, tmp_path,
     finally:
         ray.shutdown()
     assert report.views == VIEWS and report.manifest["complete"]
-    assert without_timing(tmp_path / "ray") == without_timing(sequential)
+    assert shard_bytes(tmp_path / "ray") == shard_bytes(sequential)
 
 
 def test_slices_from_separate_processes_finalise_into_the_same_data_set(
@@ -110,7 +100,7 @@ def test_slices_from_separate_processes_finalise_into_the_same_data_set(
         args(recipe, out, "--finalize"), check=True, capture_output=True, text=True
     )
     assert "0 tasks missing" in done.stdout
-    assert without_timing(out) == without_timing(sequential)
+    assert shard_bytes(out) == shard_bytes(sequential)
 
 
 def test_finalize_reports_missing_tasks(recipe, tmp_path):
@@ -165,7 +155,7 @@ def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_pat
     present = len(list(out.rglob("*.tar")))
     assert present < SLOW["views"], present  # interrupted for real
     subprocess.run(cmd, check=True, capture_output=True)
-    assert without_timing(out) == without_timing(slow_sequential)
+    assert shard_bytes(out) == shard_bytes(slow_sequential)
     assert not list(out.rglob("*.tmp"))
 
 

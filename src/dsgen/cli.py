@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import functools
+import os
 from pathlib import Path
 from typing import Annotated
 
+import click
 import typer
 
 app = typer.Typer(
@@ -28,9 +31,53 @@ def parse_params(items: list[str]) -> dict[str, str]:
     return out
 
 
-def _fail(e: Exception) -> None:
-    typer.echo(f"dsgen: error: {e}", err=True)
-    raise typer.Exit(2)
+def message(e: BaseException) -> str:
+    """One line for a failure: ours (ValueError) as raised, the file system's with its path,
+    anything else with its type."""
+    if isinstance(e, ValueError):
+        text = str(e)
+    elif isinstance(e, OSError) and e.filename is not None:
+        text = f"'{e.filename}': {e.strerror or e}"
+    else:
+        text = f"{type(e).__name__}: {e} (DSGEN_DEBUG=1 or --debug shows the traceback)"
+    return " ".join(text.split())  # one line, whatever the library wrote
+
+
+def debugging() -> bool:
+    return os.environ.get("DSGEN_DEBUG", "") not in ("", "0")
+
+
+def errors(command):
+    """The CLI's one error path: any failure is one line on stderr and exit code 2 (130 when
+    interrupted); with --debug or DSGEN_DEBUG=1 the traceback instead."""
+
+    @functools.wraps(command)
+    def wrapped(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except (typer.Exit, click.exceptions.Exit, click.ClickException, click.exceptions.Abort):
+            raise
+        except KeyboardInterrupt:
+            typer.echo("dsgen: interrupted", err=True)
+            raise typer.Exit(130) from None
+        except Exception as e:
+            if debugging():
+                raise
+            typer.echo(f"dsgen: error: {message(e)}", err=True)
+            raise typer.Exit(2) from None
+
+    return wrapped
+
+
+@app.callback()
+def options(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show tracebacks (as DSGEN_DEBUG=1 does).")
+    ] = False,
+):
+    """Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders."""
+    if debug:
+        os.environ["DSGEN_DEBUG"] = "1"
 
 
 def _opt(help: str, **kw):
@@ -38,6 +85,7 @@ def _opt(help: str, **kw):
 
 
 @app.command()
+@errors
 def render(
     effect: Annotated[str, _opt("Effect: ao, gi, dof, mb, sss, aa, multi, ibl, do.")],
     out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
@@ -94,10 +142,11 @@ def render(
     from dsgen import backend
     from dsgen.plan import RenderConfig
 
-    try:
-        params = parse_params(param or [])
-    except ValueError as e:
-        _fail(e)
+    if threads < 0:
+        raise ValueError(f"--threads must be >= 0 (0: all cores), got {threads}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    params = parse_params(param or [])
     aliases = (
         ("radius", ao_radius),
         ("weighting", ao_weighting),
@@ -126,34 +175,31 @@ def render(
         min_coverage=min_coverage,
         params=params,
     )
-    try:
-        cfg.resolved()
-        from dsgen.render.run import check_out, render_dataset
-        from dsgen.render.run import finalize as finalize_dataset
+    cfg.resolved()
+    from dsgen.render.run import check_out, render_dataset
+    from dsgen.render.run import finalize as finalize_dataset
 
-        check_out(out)
-        if finalize:
-            meta = finalize_dataset(cfg, out)
-            missing = meta["missing_shards"]
-            typer.echo(
-                f"wrote {out}/dataset.json: {meta['samples']}; "
-                f"{len(missing)} tasks missing{': ' + ', '.join(missing) if missing else ''}"
-            )
-            return
-        backend.variant(variant)
-        backend.set_threads(threads)
-        report = render_dataset(
-            cfg,
-            out,
-            variant,
-            workers=workers,
-            executor=executor,
-            address=address,
-            task_index=task_index,
-            num_tasks=num_tasks,
+    check_out(out)
+    if finalize:
+        meta = finalize_dataset(cfg, out)
+        missing = meta["missing_shards"]
+        typer.echo(
+            f"wrote {out}/dataset.json: {meta['samples']}; "
+            f"{len(missing)} tasks missing{': ' + ', '.join(missing) if missing else ''}"
         )
-    except (ValueError, RuntimeError) as e:
-        _fail(e)
+        return
+    backend.variant(variant)
+    backend.set_threads(threads)
+    report = render_dataset(
+        cfg,
+        out,
+        variant,
+        workers=workers,
+        executor=executor,
+        address=address,
+        task_index=task_index,
+        num_tasks=num_tasks,
+    )
     if task_index is not None:
         typer.echo(
             f"slice {task_index} of {num_tasks}: {report.views} views rendered into {out}; "
@@ -171,6 +217,7 @@ def render(
 
 
 @app.command()
+@errors
 def preview(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     n: Annotated[int, typer.Option(help="Samples per split.")] = 8,
@@ -181,15 +228,13 @@ def preview(
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
     from dsgen.preview import preview as make
 
-    try:
-        paths = make(dataset, n, out)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    paths = make(dataset, n, out)
     for p in paths:
         typer.echo(str(p))
 
 
 @app.command("augment")
+@errors
 def augment_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path | None, _opt("Write here instead of adding -aug shards in place.")] = None,
@@ -207,23 +252,18 @@ def augment_cmd(
     from dsgen.datasets import augment_dataset
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
-    try:
-        meta = augment_dataset(dataset, out, transforms, allow_env_flips, True, executor, address)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    meta = augment_dataset(dataset, out, transforms, allow_env_flips, True, executor, address)
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"augmented {out or dataset}: {counts} samples ({', '.join(transforms)})")
 
 
 @app.command("verify")
+@errors
 def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.")]):
     """Check checksums, channels, NaN/Inf, depths, normals, reference ranges and splits."""
     from dsgen.datasets import verify
 
-    try:
-        problems = verify(dataset)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    problems = verify(dataset)
     for p in problems:
         typer.echo(p)
     if problems:
@@ -233,37 +273,41 @@ def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder."
 
 
 @app.command("stats")
+@errors
 def stats_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Also write the table as JSON here.")
     ] = None,
 ):
-    """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels)."""
+    """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels), and
+    the NaN/Inf count."""
     import json
 
     from dsgen.datasets import stats
 
-    try:
-        table = stats(dataset)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    table = stats(dataset)
+    if json_out:
+        try:
+            json_out.write_text(json.dumps(table, indent=2))
+        except OSError as e:
+            raise ValueError(f"--json '{json_out}': {e.strerror or e}") from e
     for split, channels in table.items():
         typer.echo(f"{split}")
         typer.echo(
             f"  {'channel':<10} {'min':>10} {'p1':>10} {'p50':>10} {'mean':>10} "
-            f"{'p99':>10} {'max':>10}"
+            f"{'p99':>10} {'max':>10} {'NaN/Inf':>8}"
         )
         for channel, v in channels.items():
             typer.echo(
                 f"  {channel:<10} "
                 + " ".join(f"{v[k]:>10.4g}" for k in ("min", "p1", "p50", "mean", "p99", "max"))
+                + f" {v['nonfinite']:>8}"
             )
-    if json_out:
-        json_out.write_text(json.dumps(table, indent=2))
 
 
 @app.command("merge")
+@errors
 def merge_cmd(
     datasets: Annotated[list[Path], typer.Argument(help="Data set folders of one effect.")],
     out: Annotated[Path, _opt("The merged data set folder (new or empty).")],
@@ -271,15 +315,13 @@ def merge_cmd(
     """Merge data sets of the same effect and channel layout into one."""
     from dsgen.datasets import merge
 
-    try:
-        meta = merge(datasets, out)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    meta = merge(datasets, out)
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"merged {len(datasets)} data sets into {out}: {counts} samples")
 
 
 @app.command("train")
+@errors
 def train_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path, _opt("The run folder (config, checkpoint, logs).")],
@@ -346,10 +388,7 @@ def train_cmd(
         precision=precision,
         cache_mb=cache_mb,
     )
-    try:
-        last = train(cfg, resume)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    last = train(cfg, resume)
     typer.echo(f"trained {out}: step {last['step']}, loss {last.get('loss', float('nan')):.4f}")
 
 
@@ -369,6 +408,7 @@ def _method_values(items: list[str], names: list[str]) -> dict[str, dict]:
 
 
 @app.command("evaluate")
+@errors
 def evaluate_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
@@ -393,14 +433,11 @@ def evaluate_cmd(
     from dsgen.evaluate import evaluate, method
     from dsgen.storage import manifest
 
-    try:
-        meta = manifest.read(dataset)
-        names = _expand(baseline or [], meta["effect"])
-        values = _method_values(param or [], names)
-        methods = [method(n, meta, values[n]) for n in names]
-        table = evaluate(run, dataset, split, methods, same_time, device=device)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    meta = manifest.read(dataset)
+    names = _expand(baseline or [], meta["effect"])
+    values = _method_values(param or [], names)
+    methods = [method(n, meta, values[n]) for n in names]
+    table = evaluate(run, dataset, split, methods, same_time, device=device)
     if "same_time" in table:
         t = table["same_time"]
         typer.echo(f"same time on {t['device']}: network {t['network_ms']:.1f} ms at 768 x 512")
@@ -433,6 +470,7 @@ def _print_table(table: dict) -> None:
 
 
 @app.command("baseline")
+@errors
 def baseline_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     method_name: Annotated[str, typer.Option("--method", help="See 'dsgen baselines'.")],
@@ -448,12 +486,9 @@ def baseline_cmd(
     from dsgen.evaluate import method, score_baseline
     from dsgen.storage import manifest
 
-    try:
-        meta = manifest.read(dataset)
-        m = method(method_name, meta, parse_params(param or []), preset)
-        table = score_baseline(dataset, split, m, out, device)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    meta = manifest.read(dataset)
+    m = method(method_name, meta, parse_params(param or []), preset)
+    table = score_baseline(dataset, split, m, out, device)
     typer.echo(f"{m.name} on {dataset} ({split}): {_settings(table['methods'][m.name])}")
     _print_table(table)
     if out:
@@ -461,6 +496,7 @@ def baseline_cmd(
 
 
 @app.command("baselines")
+@errors
 def baselines_cmd():
     """The classic screen-space shaders per effect: paper, settings, presets and ladder."""
     import dataclasses
@@ -481,6 +517,7 @@ def baselines_cmd():
 
 
 @app.command("report")
+@errors
 def report_cmd(
     runs: Annotated[list[Path], typer.Argument(help="Training run folders, evaluated.")],
     split: Annotated[str, _opt("The evaluated split.")] = "test",
@@ -488,14 +525,12 @@ def report_cmd(
     """Print the Table 1 rows of trained runs (Markdown), the paper's SSIM and ms beside."""
     from dsgen.report import markdown, row
 
-    try:
-        rows = [row(r, split) for r in runs]
-    except (ValueError, OSError) as e:
-        _fail(e)
+    rows = [row(r, split) for r in runs]
     typer.echo(markdown(rows))
 
 
 @app.command("shade")
+@errors
 def shade_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     attrs: Annotated[Path, typer.Argument(help="A sample's <key>.attrs.exr.")],
@@ -504,14 +539,12 @@ def shade_cmd(
     """Run a trained Deep Shader on one sample's attribute buffers."""
     from dsgen.evaluate import shade
 
-    try:
-        shade(run, attrs, out)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    shade(run, attrs, out)
     typer.echo(str(out))
 
 
 @app.command("export")
+@errors
 def export_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     onnx: Annotated[Path, _opt("The ONNX file to write.")],
@@ -519,14 +552,12 @@ def export_cmd(
     """Export a trained Deep Shader as ONNX (dynamic batch and image size)."""
     from dsgen.evaluate import export_onnx
 
-    try:
-        export_onnx(run, onnx)
-    except (ValueError, OSError) as e:
-        _fail(e)
+    export_onnx(run, onnx)
     typer.echo(str(onnx))
 
 
 @app.command()
+@errors
 def effects():
     """The effects: inputs, reference, network shape (paper Table 1) and parameters."""
     import dataclasses
@@ -559,6 +590,7 @@ def _show(value) -> str:
 
 
 @app.command("envmaps")
+@errors
 def write_envmaps(
     out: Annotated[Path, _opt("Folder to write the built-in maps into.")] = Path("textures/env"),
 ):
@@ -570,6 +602,7 @@ def write_envmaps(
 
 
 @scenes_app.command("list")
+@errors
 def scenes_list():
     """The built-in scenes: name, split, objects, triangles, description."""
     from dsgen.scene.generators import get_generator

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -14,7 +15,19 @@ from dsgen.sample import Sample
 from dsgen.sample import decode as decode_sample
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage import exr, manifest
-from dsgen.storage.shards import ShardWriter, read_samples, sha256
+from dsgen.storage.shards import (
+    DamagedShard,
+    ShardWriter,
+    atomic_write,
+    count_samples,
+    durable_replace,
+    is_stale,
+    owned_tmp,
+    read_samples,
+    remove_stale,
+    sha256,
+    temporaries,
+)
 
 SPLITS = ("train", "val", "test")
 AUG_SUFFIX = "-aug"
@@ -55,8 +68,10 @@ def augment_dataset(
     """Write every transform of every base sample; in place (new `-aug` shards) or into `out`,
     shard by shard here or as one Ray task per shard (`executor='ray'`).
 
-    Each output shard is written under a temporary name and renamed when complete, so an
-    interrupted run resumes where it stopped and ends with the same bytes.
+    The source shards are checked against dataset.json first. Each output shard is written under
+    a temporary name and renamed when complete, so an interrupted run resumes where it stopped
+    and ends with the same bytes; `out` must be new, empty, or an interrupted run of this same
+    command (its `augment.json`).
     """
     ds = Path(ds)
     meta = manifest.read(ds)
@@ -78,11 +93,30 @@ def augment_dataset(
         raise ValueError(f"'{ds}' is already augmented with {done['transforms']}")
     if executor not in ("local", "ray"):
         raise ValueError(f"unknown executor {executor!r}; known: local, ray")
+    command = {
+        "source": str(ds.resolve()),
+        "transforms": list(transforms),
+        "allow_env_flips": allow_env_flips,
+    }
+    if not in_place:
+        claim(out, AUGMENT_MARKER, command, "augment")
+    manifest.check_shards(ds, meta)
     todo = [t for t in transforms if not (in_place and t == "id")]
     shards = base_shards(ds, meta)
     counts = {s["path"]: s["samples"] for s in meta["shards"]}
-    jobs = [(rel, out / (rel[:-4] + AUG_SUFFIX + ".tar" if in_place else rel)) for rel in shards]
-    jobs = [(rel, target) for rel, target in jobs if not target.exists()]
+    targets = {rel: (rel[:-4] + AUG_SUFFIX + ".tar" if in_place else rel) for rel in shards}
+    listed = {e["path"] for e in meta["shards"]} if in_place else set()
+    for rel, target in targets.items():  # written by an interrupted run: complete, or damaged?
+        if target not in listed and (out / target).exists():
+            expected = counts[rel] * len(todo)
+            if count_samples(out / target) != expected:
+                raise DamagedShard(
+                    f"shard '{out / target}' holds {count_samples(out / target)} samples, "
+                    f"expected {expected}; delete it and rerun"
+                )
+    jobs = [(rel, out / target) for rel, target in targets.items() if not (out / target).exists()]
+    if not in_place:
+        write_marker(out, AUGMENT_MARKER, command)
     total = sum(counts[s] for s in shards) * len(todo)
     progress, bar = _progress(total, "augment", show_progress)
     with progress:
@@ -95,23 +129,47 @@ def augment_dataset(
             remote = ray.remote(num_cpus=1, max_retries=3, retry_exceptions=True)(augment_shard)
             refs = [remote.remote(str(ds / rel), str(target), todo, meta) for rel, target in jobs]
             while refs:
-                done, refs = ray.wait(refs, num_returns=1)
-                progress.advance(bar, ray.get(done[0]))
+                finished, refs = ray.wait(refs, num_returns=1)
+                progress.advance(bar, ray.get(finished[0]))
         else:
             for rel, target in jobs:
                 progress.advance(bar, augment_shard(ds / rel, target, todo, meta))
-    for stale in out.glob("*/*.tmp"):  # left by an interrupted run; every shard is done now
-        stale.unlink()
-    if not in_place:
-        for name in ("render.json",):
-            if (ds / name).exists():
-                shutil.copy2(ds / name, out / name)
+    remove_stale(out)  # left by an interrupted run
+    if not in_place and (ds / "render.json").exists():
+        atomic_write(out / "render.json", (ds / "render.json").read_bytes())
     meta["augmentation"] = {
         "transforms": list(transforms),
         "allow_env_flips": allow_env_flips,
         "source": str(ds.resolve()),
     }
-    return manifest.refresh(out, meta)
+    kept = [e for e in meta["shards"] if in_place]
+    new = [t for t in targets.values() if t not in listed]
+    return manifest.rewrite(out, meta, kept, new)
+
+
+AUGMENT_MARKER = "augment.json"
+MERGE_MARKER = "merge.json"
+
+
+def claim(out: Path, marker: str, command: dict, name: str) -> None:
+    """Refuse an output folder that holds anything but an interrupted run of this same command
+    (its marker file equal to `command`): another data set is never overwritten."""
+    if not out.exists() or not any(out.iterdir()):
+        return
+    path = out / marker
+    if path.is_file() and json.loads(path.read_text()) == command:
+        return
+    if path.is_file():
+        raise ValueError(
+            f"--out '{out}' holds a different {name} run ({path}); choose another --out"
+        )
+    raise ValueError(f"--out '{out}' exists and is not empty; expected a new or empty folder")
+
+
+def write_marker(out: Path, marker: str, command: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / marker).exists():
+        atomic_write(out / marker, json.dumps(command, indent=2))
 
 
 def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict) -> int:
@@ -120,7 +178,14 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
     written = 0
     with ShardWriter(Path(target)) as writer:
         for key, members in read_samples(Path(source)):
-            arrays, reference, info = decode_sample(members)
+            arrays, reference, info = decode_sample(members, f"{source}: sample {key!r}")
+            buffers = {**arrays, ref.name: reference}
+            bad = [n for n, a in buffers.items() if not np.isfinite(a).all()]
+            if bad:
+                raise ValueError(
+                    f"{source}: sample {key!r} has NaN/Inf values in {', '.join(bad)}; "
+                    "refusing to augment it (run `dsgen verify`)"
+                )
             for name in transforms:
                 a, m = augment.transform({**arrays, ref.name: reference}, info, name)
                 m["source"] = key
@@ -133,27 +198,49 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
 
 def verify(ds: Path, show_progress: bool = True) -> list[str]:
     """Every problem found, one line each (empty: the data set is sound)."""
+    from dsgen.effects import EFFECTS
+
     ds = Path(ds)
-    meta = manifest.read(ds)
+    meta = manifest.read(ds, strict=False)
     problems = []
-    listed = set()
+    if meta["effect"] not in EFFECTS:
+        return [f"dataset.json: unknown effect {meta['effect']!r}; known: {', '.join(EFFECTS)}"]
+    listed, readable = set(), []
     for entry in meta["shards"]:
-        path = ds / entry["path"]
-        listed.add(entry["path"])
+        rel = entry["path"]
+        if not manifest.is_shard_path(rel):
+            problems.append(f"dataset.json: {manifest.bad_path(rel)} (not read)")
+            continue
+        path = ds / rel
+        listed.add(rel)
         if not path.exists():
-            problems.append(f"{entry['path']}: missing shard")
-        elif sha256(path) != entry["sha256"]:
-            problems.append(f"{entry['path']}: sha256 differs from dataset.json (damaged)")
+            problems.append(f"{rel}: missing shard")
+            continue
+        if sha256(path) != entry["sha256"]:
+            problems.append(f"{rel}: sha256 differs from dataset.json (damaged)")
+        try:
+            count = count_samples(path)
+        except DamagedShard as e:
+            problems.append(f"{rel}: cannot read shard ({e.__cause__})")
+            continue
+        if count != entry["samples"]:
+            problems.append(f"{rel}: {count} samples, dataset.json says {entry['samples']}")
+        readable.append(entry)
     for split in SPLITS:
         for path in sorted((ds / split).glob("*.tar")):
             if f"{split}/{path.name}" not in listed:
                 problems.append(f"{split}/{path.name}: shard not in dataset.json")
+    for tmp in temporaries(ds):
+        state = "stale, its writer is gone" if is_stale(tmp) else "a writer may still run"
+        problems.append(f"{tmp.relative_to(ds)}: leftover temporary file ({state})")
     attrs, ref = _layout(meta)
     expected = sorted(c for b in attrs for c in b.exr_channels)
+    size = tuple(meta["resolution"])[::-1]  # (width, height) -> (H, W); rotations swap them
     splits_of: dict[str, set[str]] = {}
     progress, bar = _progress(sum(meta["samples"].values()), "verify", show_progress)
     with progress:
-        for split, key, members in iter_samples(ds, meta, problems):
+        for shard, key, members in iter_samples(ds, {**meta, "shards": readable}, problems):
+            split = shard.split("/")[0]
             progress.advance(bar)
             try:
                 if sorted(exr.channel_list(members["attrs.exr"])) != expected:
@@ -163,6 +250,11 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
             except Exception as e:  # any decoding failure is damage to report, not to raise
                 problems.append(f"{key}: cannot decode ({e})")
                 continue
+            shapes = {a.shape[:2] for a in [*arrays.values(), reference]}
+            if shapes - {size, size[::-1]}:
+                problems.append(
+                    f"{key}: images are {sorted(shapes)}, dataset.json says {size} (H, W)"
+                )
             problems += [f"{key}: {p}" for p in check_sample(arrays, reference, ref.name)]
             splits_of.setdefault(info.get("source", key), set()).add(split)
     for base, splits in sorted(splits_of.items()):
@@ -172,15 +264,15 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
 
 
 def iter_samples(ds: Path, meta: dict, problems: list[str] | None = None):
-    """(split, key, members) of every sample; with `problems`, unreadable shards are reported
-    there and skipped instead of raising."""
+    """(shard path, key, members) of every sample; with `problems`, unreadable shards are
+    reported there and skipped instead of raising."""
     for entry in meta["shards"]:
         path = ds / entry["path"]
         if not path.exists():
             continue
         try:
             for key, members in read_samples(path):
-                yield entry["path"].split("/")[0], key, members
+                yield entry["path"], key, members
         except Exception as e:  # a damaged tar: report it and go on with the next shard
             if problems is None:
                 raise
@@ -215,29 +307,35 @@ def check_sample(arrays: dict[str, np.ndarray], reference: np.ndarray, ref_name:
 
 
 def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
-    """Per split, per EXR channel: min, mean, max and 1/50/99 % percentiles over surface pixels
-    (the reference over all pixels); percentiles from `pixels` random pixels per sample."""
+    """Per split, per EXR channel: min, mean, max and 1/50/99 % percentiles over the finite
+    values of surface pixels (the reference over all pixels), and the count of NaN/Inf values
+    over all pixels; percentiles from `pixels` random pixels per sample."""
     ds = Path(ds)
     meta = manifest.read(ds)
+    manifest.check_shards(ds, meta)
     attrs, ref = _layout(meta)
     rng = np.random.default_rng(0)
     acc: dict[str, dict[str, dict]] = {}
     progress, bar = _progress(sum(meta["samples"].values()), "stats", show_progress)
     with progress:
-        for split, _, members in iter_samples(ds, meta):
+        for shard, key, members in iter_samples(ds, meta):
+            split = shard.split("/")[0]
             progress.advance(bar)
-            arrays, reference, _ = decode_sample(members)
+            arrays, reference, _ = decode_sample(members, f"{shard}: sample {key!r}")
             mask = arrays["mask"][..., 0] > 0
             for b in [*attrs, ref]:
                 a = reference if b.name == ref.name else arrays[b.name]
                 values = a.reshape(-1, b.channels) if b is ref else a[mask]
                 for c, channel in enumerate(b.exr_channels):
                     v = values[:, c]
+                    s = acc.setdefault(split, {}).setdefault(
+                        channel,
+                        {"min": np.inf, "max": -np.inf, "sum": 0.0, "n": 0, "bad": 0, "pick": []},
+                    )
+                    s["bad"] += int((~np.isfinite(a[..., c])).sum())  # every pixel
+                    v = v[np.isfinite(v)]
                     if v.size == 0:
                         continue
-                    s = acc.setdefault(split, {}).setdefault(
-                        channel, {"min": np.inf, "max": -np.inf, "sum": 0.0, "n": 0, "pick": []}
-                    )
                     s["min"], s["max"] = (
                         min(s["min"], float(v.min())),
                         max(s["max"], float(v.max())),
@@ -249,20 +347,24 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     for split, channels in acc.items():
         out[split] = {}
         for channel, s in channels.items():
-            p1, p50, p99 = np.percentile(np.concatenate(s["pick"]), [1, 50, 99])
+            picked = np.concatenate(s["pick"]) if s["pick"] else np.full(1, np.nan)
+            p1, p50, p99 = np.percentile(picked, [1, 50, 99])
             out[split][channel] = {
-                "min": s["min"],
-                "mean": s["sum"] / s["n"],
-                "max": s["max"],
+                "min": s["min"] if s["n"] else float("nan"),
+                "mean": s["sum"] / s["n"] if s["n"] else float("nan"),
+                "max": s["max"] if s["n"] else float("nan"),
                 "p1": float(p1),
                 "p50": float(p50),
                 "p99": float(p99),
+                "nonfinite": s["bad"],
             }
     return out
 
 
 def merge(inputs: list[Path], out: Path) -> dict:
-    """One data set from several of the same effect and layout: shards copied, keys unique."""
+    """One data set from several of the same effect and layout: shards copied, keys unique.
+    Every input shard is checked against its manifest first; an interrupted merge into `out`
+    resumes (its `merge.json`), anything else in `out` is refused."""
     metas = [manifest.read(Path(p)) for p in inputs]
     first = metas[0]
     for p, m in zip(inputs, metas, strict=True):
@@ -273,8 +375,12 @@ def merge(inputs: list[Path], out: Path) -> dict:
                     f"'{inputs[0]}' ({first[field]!r})"
                 )
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        raise ValueError(f"--out '{out}' exists and is not empty")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out}' is a file; expected a folder")
+    command = {"inputs": [str(Path(p).resolve()) for p in inputs]}
+    claim(out, MERGE_MARKER, command, "merge")
+    for p, m in zip(inputs, metas, strict=True):
+        manifest.check_shards(Path(p), m)
     seen: dict[str, str] = {}
     for p, m in zip(inputs, metas, strict=True):
         for entry in m["shards"]:
@@ -283,14 +389,25 @@ def merge(inputs: list[Path], out: Path) -> dict:
                 if k in seen:
                     raise ValueError(f"sample key {k!r} is in both '{seen[k]}' and '{p}'")
                 seen[k] = str(p)
+    write_marker(out, MERGE_MARKER, command)
+    kept = []
     for i, (p, m) in enumerate(zip(inputs, metas, strict=True)):
         for entry in m["shards"]:
             split, name = entry["path"].split("/")
-            target = out / split / f"{i:02d}-{Path(p).name}-{name}"
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(target.name + ".tmp")
-            shutil.copyfile(Path(p) / entry["path"], tmp)
-            tmp.replace(target)
+            rel = f"{split}/{i:02d}-{Path(p).name}-{name}"
+            target = out / rel
+            if not target.exists() or sha256(target) != entry["sha256"]:
+                target.parent.mkdir(parents=True, exist_ok=True)
+                tmp = owned_tmp(target)
+                try:
+                    shutil.copyfile(Path(p) / entry["path"], tmp)
+                    durable_replace(tmp, target)
+                finally:
+                    tmp.unlink(missing_ok=True)
+                if sha256(target) != entry["sha256"]:
+                    raise DamagedShard(f"copy of '{Path(p) / entry['path']}' differs from it")
+            kept.append({**entry, "path": rel})
+    remove_stale(out)
     merged = dict(first)
     merged["scenes"] = {
         split: sorted({s for m in metas for s in m["scenes"].get(split, [])}) for split in SPLITS
@@ -299,4 +416,4 @@ def merge(inputs: list[Path], out: Path) -> dict:
         {"path": str(Path(p).resolve()), "config": m.get("config"), "seed": m.get("seed")}
         for p, m in zip(inputs, metas, strict=True)
     ]
-    return manifest.refresh(out, merged)
+    return manifest.rewrite(out, merged, kept, [])

@@ -15,12 +15,14 @@ import torch
 
 from dsgen import timing
 from dsgen.baselines import BaselineSpec, Frame, get_baseline
+from dsgen.effects import get_effect
 from dsgen.effects.base import make_params
 from dsgen.loader import Layout, ShardDataset
 from dsgen.losses import ssim
-from dsgen.preview import contact_sheet
+from dsgen.preview import contact_sheet, save_png
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage import exr, manifest
+from dsgen.storage.shards import atomic_write
 from dsgen.train import load_model, pick_device
 
 BATCH = 4
@@ -170,7 +172,7 @@ def score(
 def _write_images(out: Path, key: str, images: dict, ref_buffer) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for name, img in images.items():
-        (out / f"{key}.{name}.exr").write_bytes(exr.encode([ref_buffer], {ref_buffer.name: img}))
+        atomic_write(out / f"{key}.{name}.exr", exr.encode([ref_buffer], {ref_buffer.name: img}))
 
 
 def same_time_budgets(
@@ -225,6 +227,7 @@ def evaluate(
     """The network and baselines on a split; writes eval-<split>.json and .png in the run.
     With `same_time`, each baseline first gets the ladder setting of the network's run time."""
     model, layout, cfg = load_model(run)
+    check_data(layout, ds, run)
     methods = list(baselines or [])
     budgets = None
     if same_time:
@@ -240,10 +243,24 @@ def evaluate(
     if budgets:
         table["same_time"] = budgets
     run = Path(run)
-    (run / f"eval-{split}.json").write_text(json.dumps(table, indent=2))
+    atomic_write(run / f"eval-{split}.json", json.dumps(table, indent=2))
     if rows:
-        contact_sheet(rows).save(run / f"eval-{split}.png")
+        save_png(contact_sheet(rows), run / f"eval-{split}.png")
     return table
+
+
+def check_data(layout: Layout, ds: Path, run: Path) -> None:
+    """Refuse a data set whose effect or stored buffers differ from what the run's network
+    reads, naming what is missing."""
+    meta = manifest.read(ds)
+    if Layout.of(get_effect(meta["effect"])) != layout:
+        raise ValueError(
+            f"'{run}' holds a network for {', '.join(layout.inputs)} -> {layout.reference}; "
+            f"'{ds}' is a {meta['effect']} data set"
+        )
+    missing = [n for n in layout.inputs if n not in meta["attributes"]]
+    if missing:
+        raise ValueError(f"'{ds}' lacks the network's inputs {', '.join(missing)}")
 
 
 def score_baseline(
@@ -253,20 +270,23 @@ def score_baseline(
     as <key>.<method>.exr and a contact sheet <method>-<split>.png."""
     table, rows = score(ds, split, [m], device=device, images_out=out)
     if out is not None:
-        (Path(out) / f"{m.name}-{split}.json").write_text(json.dumps(table, indent=2))
-        contact_sheet(rows).save(Path(out) / f"{m.name}-{split}.png")
+        atomic_write(Path(out) / f"{m.name}-{split}.json", json.dumps(table, indent=2))
+        save_png(contact_sheet(rows), Path(out) / f"{m.name}-{split}.png")
     return table
 
 
 def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     """Run a trained Deep Shader on one sample's attribute EXR; write its output EXR."""
     model, layout, _ = load_model(run)
-    arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
+    try:
+        arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
+    except (RuntimeError, OSError) as e:
+        raise ValueError(f"'{attrs_exr}' is not a readable EXR ({e})") from e
     ref_buffer = REFERENCES[layout.reference]
     h, w = next(iter(arrays.values())).shape[:2]
     placeholder = np.zeros((h, w, ref_buffer.channels), np.float32)
     image = predict(model, layout, arrays, placeholder)
-    Path(out_exr).write_bytes(exr.encode([ref_buffer], {ref_buffer.name: image}))
+    atomic_write(Path(out_exr), exr.encode([ref_buffer], {ref_buffer.name: image}))
 
 
 def export_onnx(run: Path, path: Path, height: int = 256, width: int = 256) -> Path:

@@ -123,6 +123,16 @@ def random_crop(
     return {k: a[window] for k, a in arrays.items()}, ref[window]
 
 
+def _finite(shard: str, key: str, arrays: dict, ref: np.ndarray, meta: dict) -> tuple:
+    """A decoded sample, refused if it holds NaN/Inf: one would turn every weight into NaN."""
+    bad = [n for n, a in {**arrays, "reference": ref}.items() if not np.isfinite(a).all()]
+    if bad:
+        raise ValueError(
+            f"{shard}: sample {key!r} has NaN/Inf values in {', '.join(bad)}; run `dsgen verify`"
+        )
+    return key, arrays, ref, meta
+
+
 def online_transforms(spec: EffectSpec) -> tuple[str, ...]:
     """Transforms drawn on the fly: the paper's six, rotations only for baked environments."""
     return augment.PAPER_SIX[:4] if spec.bakes_environment else augment.PAPER_SIX
@@ -155,6 +165,7 @@ class ShardDataset(IterableDataset):
         self.shards = [s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")]
         if not self.shards:
             raise ValueError(f"'{ds}' has no {split} samples")
+        manifest.check_shards(self.ds, meta, (split,))
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
         self.seed, self.loop, self.shuffle, self.crop = seed, loop, shuffle, crop
         self.cache_bytes, self._cache, self._cached_bytes = cache_mb << 20, {}, 0
@@ -186,7 +197,8 @@ class ShardDataset(IterableDataset):
         if i in self._cache:
             return self._cache[i]
         decoded = (
-            (key, *decode(members)) for key, members in read_samples(self.ds / self.shards[i])
+            _finite(self.shards[i], key, *decode(members, f"{self.shards[i]}: sample {key!r}"))
+            for key, members in read_samples(self.ds / self.shards[i])
         )
         if self._cached_bytes >= self.cache_bytes:
             return decoded

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 from dsgen.effects import get_effect
 from dsgen.effects.base import make_params, params_to_json
 from dsgen.scene.recipe import Recipe, SceneError, builtin_recipes, parse
+from dsgen.storage.shards import atomic_write
 
 SPLITS = ("train", "val", "test")
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -73,6 +73,11 @@ class RenderConfig:
         ):
             if value is not None and value < low:
                 raise ValueError(f"--{name} must be >= {low}, got {value}")
+        if not 0 <= self.seed < 2**32:
+            raise ValueError(f"--seed must be in [0, 2^32), got {self.seed}")
+        if not 0 <= self.min_coverage <= 1:
+            raise ValueError(f"--min-coverage must be in [0, 1], got {self.min_coverage}")
+        check_memory(self.res or spec.resolution)
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
         if not 0 < self.fov < 180:
@@ -107,6 +112,24 @@ class RenderConfig:
         d = dict(d)
         d["scenes"], d["texture_dirs"] = tuple(d["scenes"]), tuple(d["texture_dirs"])
         return RenderConfig(**d)
+
+
+BYTES_PER_PIXEL = 4096
+"""A generous bound on what one rendered pixel costs in memory (buffers, wavefronts, copies)."""
+
+
+def check_memory(res: int) -> None:
+    """Refuse a --res whose one view would not fit this machine's memory (rather than a Dr.Jit
+    allocation error deep in a render)."""
+    import os
+
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    need = res * res * BYTES_PER_PIXEL
+    if need > total:
+        raise ValueError(
+            f"--res {res}: one view needs about {need / 2**30:.0f} GiB, this machine has "
+            f"{total / 2**30:.0f} GiB; expected at most {int((total / BYTES_PER_PIXEL) ** 0.5)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -173,20 +196,29 @@ def plan(cfg: RenderConfig, recipes: list[Recipe]) -> list[Task]:
     return tasks
 
 
+def check_config(out: Path, cfg: RenderConfig) -> None:
+    """Refuse `cfg` if `out` holds the render.json of a different render (resume, finalize)."""
+    path = out / "render.json"
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"'{path}' is not valid JSON ({e})") from e
+    old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
+    if old != cfg.to_json():
+        diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
+        raise ValueError(
+            f"'{out}' holds a different render (differs in: {', '.join(diff)}); "
+            "choose another --out or delete it"
+        )
+
+
 def save_config(out: Path, cfg: RenderConfig) -> None:
     """Write `render.json`, or check that an existing one is this same render (resume)."""
     path = out / "render.json"
+    check_config(out, cfg)
     if path.exists():
-        old = json.loads(path.read_text())
-        old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
-        if old != cfg.to_json():
-            diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
-            raise ValueError(
-                f"'{out}' holds a different render (differs in: {', '.join(diff)}); "
-                "choose another --out or delete it"
-            )
         return
     out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"render.json.{os.getpid()}.tmp")  # slices may start together
-    tmp.write_text(json.dumps(cfg.to_json(), indent=2))
-    tmp.replace(path)
+    atomic_write(path, json.dumps(cfg.to_json(), indent=2))  # slices may start together

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from PIL import Image, ImageDraw
 from dsgen import sample as samples
 from dsgen.schema import REFERENCES
 from dsgen.storage import manifest
-from dsgen.storage.shards import read_samples
+from dsgen.storage.shards import atomic_write, read_samples
 
 TILE = 160
 LABEL = 14
@@ -84,10 +85,20 @@ def contact_sheet(rows: list[tuple[str, dict[str, np.ndarray]]]) -> Image.Image:
     return sheet
 
 
+def save_png(image: Image.Image, path: Path) -> None:
+    """A PIL image written whole (temporary name, then renamed)."""
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG")
+    atomic_write(path, buffer.getvalue())
+
+
 def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
     """Write one contact sheet per split with up to `n` samples each; the PNG paths."""
     dataset = Path(dataset)
+    if n < 1:
+        raise ValueError(f"--n must be >= 1 samples per split, got {n}")
     meta = manifest.read(dataset)
+    manifest.check_shards(dataset, meta)
     out = Path(out) if out else dataset / "preview"
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -95,7 +106,7 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
         rows = []
         for shard in (s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")):
             for key, members in read_samples(dataset / shard):
-                attrs, ref, info = samples.decode(members)
+                attrs, ref, info = samples.decode(members, f"{shard}: sample {key!r}")
                 rows.append(
                     (f"{key}  ({split}, {info['spp']} spp)", {**attrs, info["reference"]: ref})
                 )
@@ -105,6 +116,6 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
                 break
         if rows:
             path = out / f"{split}.png"
-            contact_sheet(rows).save(path)
+            save_png(contact_sheet(rows), path)
             written.append(path)
     return written

@@ -10,6 +10,7 @@ import numpy as np
 from dsgen.effects.base import EffectSpec
 from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer, get_attribute
 from dsgen.storage import exr
+from dsgen.storage.shards import DamagedShard
 
 
 def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
@@ -51,13 +52,19 @@ class Sample:
         }
 
 
-def decode(members: dict[str, bytes]) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
-    """(attributes, reference, meta) from shard members, channel layout read from the json."""
-    meta = json.loads(members["json"])
-    attrs = [get_attribute(n) for n in meta["attributes"]]
-    ref = REFERENCES[meta["reference"]]
-    return (
-        exr.decode(attrs, members["attrs.exr"]),
-        exr.decode([ref], members["ref.exr"])[ref.name],
-        meta,
-    )
+def decode(
+    members: dict[str, bytes], where: str = "sample"
+) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+    """(attributes, reference, meta) from shard members, channel layout read from the json;
+    members that do not decode raise DamagedShard naming `where` (shard and key)."""
+    try:
+        meta = json.loads(members["json"])
+        attrs = [get_attribute(n) for n in meta["attributes"]]
+        ref = REFERENCES[meta["reference"]]
+        return (
+            exr.decode(attrs, members["attrs.exr"]),
+            exr.decode([ref], members["ref.exr"])[ref.name],
+            meta,
+        )
+    except (KeyError, TypeError, ValueError, RuntimeError, UnicodeDecodeError) as e:
+        raise DamagedShard(f"{where} cannot be decoded ({e}); run `dsgen verify`") from e

@@ -24,6 +24,7 @@ from dsgen.loader import Layout, ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, parameter_count
 from dsgen.storage import manifest
+from dsgen.storage.shards import atomic_write, durable_replace, owned_tmp
 
 OPTIMISERS = ("adam", "adadelta", "sgd")
 LEARNING_RATES = {"adam": 3e-3, "adadelta": 1.0, "sgd": 1e-2}
@@ -113,14 +114,30 @@ class TrainConfig:
                 f"--augment online: '{self.data}' is augmented already "
                 f"({', '.join(baked['transforms'])}); use --augment none"
             )
-        if self.lr is not None and not self.lr > 0:
-            raise ValueError(f"--lr must be > 0, got {self.lr}")
-        return dataclasses.replace(
+        if self.lr is not None and not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"--lr must be a finite number > 0, got {self.lr}")
+        for name, value, low in (
+            ("--checkpoint-every", self.checkpoint_every, 1),
+            ("--val-every", self.val_every, 1),
+            ("--val-batches", self.val_batches, 1),
+            ("--workers", self.workers, 0),
+            ("--u0", self.u0, 1),
+            ("--levels", self.levels, 1),
+            ("--kernel", self.kernel, 1),
+        ):
+            if value is not None and value < low:
+                raise ValueError(f"{name} must be >= {low}, got {value}")
+        pick_device(self.device)
+        shape = dataclasses.replace(
             self,
+            u0=spec.u0 if self.u0 is None else self.u0,
+            levels=spec.levels if self.levels is None else self.levels,
+            kernel=spec.kernel if self.kernel is None else self.kernel,
+        )
+        DeepShader(1, 1, shape.u0, shape.levels, shape.kernel)  # the shape's own checks
+        return dataclasses.replace(
+            shape,
             data=str(Path(self.data).resolve()),
-            u0=self.u0 or spec.u0,
-            levels=self.levels or spec.levels,
-            kernel=self.kernel or spec.kernel,
             lr=self.lr or LEARNING_RATES[self.optimiser],
             augment=("none" if baked else "online") if self.augment == "auto" else self.augment,
         )
@@ -167,8 +184,13 @@ def resumed(cfg: TrainConfig, saved: TrainConfig) -> TrainConfig:
 
 
 def pick_device(name: str) -> torch.device:
+    """The torch device of --device; one clear error for a device this machine lacks."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name not in ("cpu", "cuda") and not name.startswith("cuda:"):
+        raise ValueError(f"--device must be auto, cpu or cuda, got {name!r}")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {name}: this machine has no CUDA device; use cpu or auto")
     return torch.device(name)
 
 
@@ -179,9 +201,9 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
-def build(cfg: TrainConfig) -> tuple[DeepShader, Layout]:
-    """The network for a resolved config and the data set's effect."""
-    spec = get_effect(manifest.read(Path(cfg.data))["effect"])
+def build(cfg: TrainConfig, effect: str | None = None) -> tuple[DeepShader, Layout]:
+    """The network for a resolved config and its effect (default: the data set's)."""
+    spec = get_effect(effect or model_effect(cfg))
     layout = Layout.of(spec)
     model = DeepShader(
         layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
@@ -205,11 +227,16 @@ def _batches(ds: ShardDataset, cfg: TrainConfig):
 
 
 class Log:
-    """Metrics as JSON lines and CSV, and TensorBoard scalars when tensorboard is installed."""
+    """Metrics as JSON lines and CSV, and TensorBoard scalars when tensorboard is installed.
+    Opened at step `step`, rows of later steps (logged after the checkpoint that a resume
+    starts from) are dropped, so a resumed run's log equals an uninterrupted one's."""
 
-    def __init__(self, run: Path):
-        self.jsonl = open(run / "metrics.jsonl", "a")
+    def __init__(self, run: Path, step: int = 0):
         self.csv_path = run / "metrics.csv"
+        for path in (run / "metrics.jsonl", self.csv_path):
+            if path.exists():
+                _truncate_rows(path, step)
+        self.jsonl = open(run / "metrics.jsonl", "a")
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # tensorboard is optional
@@ -234,34 +261,84 @@ class Log:
             self.tb.close()
 
 
+def _truncate_rows(path: Path, step: int) -> None:
+    """Keep the header and the rows of steps <= `step` of a metrics file (json lines or csv)."""
+    lines = path.read_text().splitlines(keepends=True)
+    if path.suffix == ".csv":
+        keep = lines[:1] + [
+            ln for ln in lines[1:] if ln.split(",")[0].isdigit() and int(ln.split(",")[0]) <= step
+        ]
+    else:
+        keep = []
+        for ln in lines:
+            try:
+                if json.loads(ln)["step"] <= step:
+                    keep.append(ln)
+            except (json.JSONDecodeError, KeyError, TypeError):  # a line cut by a kill
+                pass
+    if keep != lines:
+        atomic_write(path, "".join(keep))
+
+
 def save_checkpoint(
     run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float = 0.0
 ) -> None:
-    """The run's state after `step` steps and `train_s` seconds of training (over resumes)."""
-    tmp = run / "checkpoint.pt.tmp"
-    torch.save(
-        {
-            "model": model.state_dict(),
-            "optimiser": optimiser.state_dict(),
-            "step": step,
-            "train_s": train_s,
-            "config": dataclasses.asdict(cfg),
-        },
-        tmp,
-    )
-    tmp.replace(run / "checkpoint.pt")
+    """The run's state after `step` steps and `train_s` seconds of training (over resumes),
+    renamed into place complete; weights that are not finite are never saved."""
+    bad = [n for n, p in model.state_dict().items() if not torch.isfinite(p).all()]
+    if bad:
+        raise ValueError(f"step {step}: weights {', '.join(bad)} are not finite; not saved")
+    tmp = owned_tmp(run / "checkpoint.pt")
+    try:
+        torch.save(
+            {
+                "model": model.state_dict(),
+                "optimiser": optimiser.state_dict(),
+                "step": step,
+                "train_s": train_s,
+                "config": dataclasses.asdict(cfg),
+                "effect": manifest.read(Path(cfg.data))["effect"],
+            },
+            tmp,
+        )
+        durable_replace(tmp, run / "checkpoint.pt")
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load_checkpoint(run: Path, device: str | torch.device = "cpu") -> dict:
+    """A run's checkpoint.pt; one clear error if it is missing, cut or not a dsgen checkpoint."""
+    path = Path(run) / "checkpoint.pt"
+    if not path.is_file():
+        raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except Exception as e:  # torch raises many kinds for cut, empty or foreign files
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"'{path}' is damaged or not a checkpoint ({first})") from e
+    if not isinstance(state, dict) or {"model", "optimiser", "step", "config"} - state.keys():
+        raise ValueError(f"'{path}' is not a dsgen checkpoint (needs model, step and config)")
+    return state
 
 
 def load_model(run: Path, device: str = "cpu") -> tuple[DeepShader, Layout, TrainConfig]:
     """A trained network, its layout and config from a run folder."""
-    run = Path(run)
-    if not (run / "checkpoint.pt").is_file():
-        raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
-    state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
+    state = load_checkpoint(run, device)
     cfg = saved_config(state["config"])
-    model, layout = build(cfg)
+    model, layout = build(cfg, state.get("effect"))  # older checkpoints: the data set's
     _load_weights(model, state["model"])
     return model.eval(), layout, cfg
+
+
+def model_effect(cfg: TrainConfig) -> str:
+    return manifest.read(Path(cfg.data))["effect"]
+
+
+def check_effect(state: dict, effect: str, where: Path) -> None:
+    """Refuse a checkpoint of another effect than `effect` (checkpoints before this check
+    carry no effect and pass)."""
+    if state.get("effect", effect) != effect:
+        raise ValueError(f"'{where}' holds a {state['effect']} network; the data set is {effect}")
 
 
 def _load_weights(model: DeepShader, weights: dict) -> None:
@@ -309,19 +386,18 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     if saved.exists() and not resume:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
     if saved.exists():
-        cfg = resumed(cfg, saved_config(json.loads(saved.read_text())))
+        try:
+            old = saved_config(json.loads(saved.read_text()))
+        except (json.JSONDecodeError, TypeError) as e:
+            raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
+        cfg = resumed(cfg, old)
     cfg = cfg.resolved()
     device = pick_device(cfg.device)
     rank, world = distributed(device)
     if device.type == "cuda" and world > 1:
         device = torch.device("cuda", rank % torch.cuda.device_count())
-    if world > 1:
-        torch.distributed.barrier()  # every rank checked before rank 0 writes
-    if rank == 0:
-        run.mkdir(parents=True, exist_ok=True)
-        saved.write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
 
-    # ---------------- network, optimiser, data ----------------
+    # ---------------- network, optimiser, data: all checked before anything is written -------
     torch.manual_seed(cfg.seed)
     model, layout = build(cfg)
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
@@ -329,15 +405,16 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
     resuming = resume and (run / "checkpoint.pt").exists()
-    if cfg.normalise == "stats" and not resuming:  # a checkpoint holds its own statistics
-        shift, scale = input_statistics(Path(cfg.data))
-        model.in_shift.copy_(shift)
-        model.in_scale.copy_(scale)
     if resuming:
-        state = torch.load(run / "checkpoint.pt", map_location=device, weights_only=True)
+        state = load_checkpoint(run, device)
+        check_effect(state, model_effect(cfg), run)
         _load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step, before_s = state["step"], state.get("train_s", 0.0)
+    elif cfg.normalise == "stats":  # a checkpoint holds its own statistics
+        shift, scale = input_statistics(Path(cfg.data))
+        model.in_shift.copy_(shift)
+        model.in_scale.copy_(scale)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model)
@@ -371,8 +448,13 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     if rank:
         val_ds = None
     batches = _batches(train_ds, cfg)
+    if world > 1:
+        torch.distributed.barrier()  # every rank checked before rank 0 writes
+    if rank == 0:
+        run.mkdir(parents=True, exist_ok=True)
+        atomic_write(saved, json.dumps(dataclasses.asdict(cfg), indent=2))
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
-    log = Log(run) if rank == 0 else None
+    log = Log(run, step) if rank == 0 else None
     last = {"step": step, "params": parameter_count(model)}
 
     # ---------------- the loop ----------------
@@ -391,6 +473,11 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             with torch.autocast(device.type, dtype=amp, enabled=amp is not None):
                 pred = net(x)
             loss = loss_fn(pred.float(), y)
+            if not torch.isfinite(loss):
+                raise ValueError(
+                    f"loss is {loss.item()} at step {step + 1} (diverged, or NaN/Inf in the data: "
+                    "run `dsgen verify`); stopped, checkpoint.pt keeps the last saved step"
+                )
             optimiser.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
             scaler.step(optimiser)
@@ -408,6 +495,11 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
                 "samples_per_s": rate,
                 "train_s": elapsed,
             }
+            if step % cfg.checkpoint_every == 0:
+                # The stream restarts from (seed, step) at every checkpoint, as a resumed run
+                # starts it, so a run killed and resumed trains on the same batches.
+                train_ds.seed = cfg.seed + step
+                batches = _batches(train_ds, cfg)
             if rank > 0:
                 continue
             if step % 10 == 0 or step == cfg.steps:

@@ -160,6 +160,23 @@ def light_for(
     return best
 
 
+def check_cameras(scene: Scene, cfg: ViewConfig, probe: Probe) -> None:
+    """Apply the view tests to a recipe's fixed cameras: one that sees nothing or sits inside an
+    object (too many back faces) is refused, naming the recipe and the camera."""
+    for i, c in enumerate(scene.cameras):
+        where = f"{scene.source or scene.name}: camera {i}"
+        if np.allclose(c.origin, c.target):
+            raise ValueError(f"{where} has its target at its origin")
+        camera = Camera(look_at(c.origin, c.target, c.up), c.fov, cfg.width, cfg.height)
+        coverage, backface = probe.view(camera)
+        if coverage == 0:
+            raise ValueError(f"{where} sees no surface (origin {c.origin}, target {c.target})")
+        if backface > cfg.max_backface:
+            raise ValueError(
+                f"{where} sits inside an object ({backface:.0%} of its hits are back faces)"
+            )
+
+
 def sample_view(
     scene: Scene, index: int, seed: int, cfg: ViewConfig, probe: Probe, targets: SurfaceSampler
 ) -> View:

@@ -8,6 +8,7 @@ in it; the density per solid angle is p_pixel * W * H / (2 pi^2 sin(theta)).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import drjit as dr
@@ -30,6 +31,17 @@ def load(path: Path) -> np.ndarray:
         ) from None
     if image.ndim != 3 or image.shape[1] < 2 or not np.all(np.isfinite(image)):
         raise ValueError(f"environment map '{path}' must be a finite RGB lat-long image")
+    if (image < 0).any():
+        raise ValueError(
+            f"environment map '{path}' has {int((image < 0).sum())} negative values; "
+            "expected radiance >= 0"
+        )
+    h, w = image.shape[:2]
+    if w != 2 * h:
+        print(
+            f"warning: environment map '{path}' is {w} x {h}, not 2:1; read as lat-long anyway",
+            file=sys.stderr,
+        )
     return image.astype(np.float32)
 
 

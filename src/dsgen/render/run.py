@@ -15,9 +15,10 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dsgen.plan import RenderConfig, Task, plan, resolve_scenes, save_config
+from dsgen.plan import RenderConfig, Task, check_config, plan, resolve_scenes, save_config
 from dsgen.scene.recipe import load
 from dsgen.storage import manifest
+from dsgen.storage.shards import remove_stale
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def render_dataset(
     cfg = cfg.resolved()
     if executor not in executors.EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
-    workers = workers or executors.default_workers()
+    workers = executors.default_workers() if workers is None else workers
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     recipes = resolve_scenes(cfg.scenes)
@@ -137,8 +138,9 @@ def render_dataset(
 
 
 def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> dict:
-    """Write dataset.json from the shards present (listing missing ones), drop stale temporary
-    shards. Run it when no render writes into `out` any more."""
+    """Write dataset.json from the shards present (listing missing ones) after checking that
+    `cfg` is the render of `out`; drop temporaries whose writers are gone (those of renders still
+    running stay)."""
     from importlib.metadata import version
 
     from dsgen import __version__, backend
@@ -148,9 +150,11 @@ def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> 
 
     out = Path(out)
     cfg = cfg.resolved()
+    if not (out / "render.json").is_file():
+        raise ValueError(f"'{out}' holds no render (no render.json); nothing to finalize")
+    check_config(out, cfg)
     recipes = resolve_scenes(cfg.scenes)
-    for stale in out.glob("*/*.tmp"):
-        stale.unlink()
+    remove_stale(out)
     spec = get_effect(cfg.effect)
     splits = {}
     for r in recipes:
@@ -163,7 +167,7 @@ def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> 
         attributes=stored_attributes(spec, cfg.attributes),
         reference=REFERENCES[spec.reference],
         scenes=splits,
-        shards=[t.shard for t in plan(cfg, recipes)],
+        shards={t.shard: t.count for t in plan(cfg, recipes)},
         versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
         files=input_files(cfg.params),
     )

@@ -5,6 +5,7 @@ EXR encoding and tar writing of one view overlap the rendering of the next.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -22,8 +23,8 @@ from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
 from dsgen.schema import REFERENCES
-from dsgen.storage.shards import ShardWriter
-from dsgen.views import SurfaceSampler, ViewConfig, effect_rng, sample_view
+from dsgen.storage.shards import ShardWriter, atomic_write
+from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, effect_rng, sample_view
 
 
 class Renderer:
@@ -47,15 +48,22 @@ class Renderer:
         self.recipes = {r.name: r for r in resolve_scenes(cfg.scenes)}
         self.attrs = stored_attributes(self.spec, cfg.attributes)
         self.ref = REFERENCES[self.spec.reference]
+        self.timings: dict[str, dict] = {}
+        """Seconds per phase of each view rendered, by key (kept out of the shards, whose bytes
+        must not depend on the machine's speed)."""
         self.render_seconds = 0.0
         """Seconds spent inside Mitsuba calls (probe rays, attribute pass, reference)."""
         self._scenes: dict[str, Scene] = {}
         self._loaded: tuple[str, RenderScene, SurfaceSampler] | None = None
 
     def load_scenes(self, names: set[str]) -> None:
-        """Load (and so check) the scenes named, before anything is rendered or written."""
+        """Load (and so check) the scenes named, their fixed cameras included, before anything
+        is rendered or written."""
         for name in sorted(names - self._scenes.keys()):
-            self._scenes[name] = recipes.load(self.recipes[name])
+            scene = recipes.load(self.recipes[name])
+            if scene.cameras:
+                check_cameras(scene, self.view_cfg, RenderScene(scene).probe)
+            self._scenes[name] = scene
 
     def scene(self, name: str) -> tuple[RenderScene, SurfaceSampler]:
         """The renderer's copy of a scene; only the one rendered last stays loaded."""
@@ -94,9 +102,10 @@ class Renderer:
             "dsgen": __version__,
             "variant": self.variant,
             **view.to_json(),
-            "timing": {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2},
         }
-        return Sample(f"{task.scene}-{index:06d}", attributes, out.reference, meta)
+        key = f"{task.scene}-{index:06d}"
+        self.timings[key] = {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2}
+        return Sample(key, attributes, out.reference, meta)
 
     def run_task(self, out: Path, task: Task, on_view: Callable[[], None] = lambda: None) -> bool:
         """Render and write one task's shard; False if it was already complete."""
@@ -115,4 +124,19 @@ class Renderer:
                 on_view()
             if pending is not None:
                 pending.result()
+        keys = [f"{task.scene}-{i:06d}" for i in range(task.start, task.start + task.count)]
+        atomic_write(
+            timing_path(out, task.shard),
+            json.dumps({k: self.timings.pop(k) for k in keys if k in self.timings}, indent=1),
+        )
         return True
+
+
+TIMING_DIR = "timing"
+"""Folder of a data set with each shard's render seconds per view (`timing/<split>/<name>.json`)."""
+
+
+def timing_path(out: Path, shard: str) -> Path:
+    path = Path(out) / TIMING_DIR / Path(shard).with_suffix(".json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path

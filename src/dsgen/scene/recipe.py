@@ -151,6 +151,29 @@ def _to_world(recipe: Recipe, points) -> tuple[float, float, float]:
     return tuple((Z_UP_TO_Y_UP @ p).tolist()) if recipe.up_axis == "z" else tuple(p.tolist())
 
 
+MAX_EXTENT = 1e5
+"""Metres; a scene larger than this is a unit mistake (millimetres read as metres)."""
+
+
+def check_extent(recipe: Recipe, objects: list[SceneObject]) -> None:
+    """Refuse a scene without surface area or with an absurd size, naming the recipe."""
+    area = 0.0
+    for o in objects:
+        v = o.vertices[o.faces]
+        area += 0.5 * float(
+            np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum()
+        )
+    if not area > 1e-8:
+        raise SceneError(f"scene {recipe.name!r} ({recipe.path}) has zero surface area")
+    points = np.concatenate([o.vertices for o in objects])
+    extent = float((points.max(0) - points.min(0)).max())
+    if extent > MAX_EXTENT:
+        raise SceneError(
+            f"scene {recipe.name!r} ({recipe.path}) spans {extent:.3g} m; expected at most "
+            f"{MAX_EXTENT:g} m (scale is metres: a file in millimetres needs scaling)"
+        )
+
+
 def load(recipe: Recipe) -> Scene:
     """Build the world-space scene of a recipe: run its generator or import its meshes."""
     from dsgen.scene import meshes as mesh_io
@@ -174,6 +197,7 @@ def load(recipe: Recipe) -> Scene:
         ]
     if not objects or sum(len(o.faces) for o in objects) == 0:
         raise SceneError(f"scene {recipe.name!r} ({recipe.path}) has no triangles")
+    check_extent(recipe, objects)
     cameras = [
         CameraSpec(
             _to_world(recipe, c.origin), _to_world(recipe, c.target), _to_world(recipe, c.up), c.fov

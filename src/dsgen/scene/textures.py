@@ -82,7 +82,10 @@ def load_folder(folder: Path, size: int = SIZE) -> np.ndarray:
         raise ValueError(f"texture folder '{folder}' holds no images ({', '.join(IMAGE_SUFFIXES)})")
     out = np.empty((len(paths), size, size, 3), np.float32)
     for i, p in enumerate(paths):
-        img = Image.open(p).convert("RGB").resize((size, size), Image.Resampling.BILINEAR)
+        try:
+            img = Image.open(p).convert("RGB").resize((size, size), Image.Resampling.BILINEAR)
+        except (OSError, ValueError, Image.DecompressionBombError) as e:
+            raise ValueError(f"--textures: cannot read image '{p}' ({e})") from e
         out[i] = _srgb_to_linear(np.asarray(img, np.float32) / 255.0)
     return out
 

@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import json
-import tarfile
+import re
 from pathlib import Path
 
 from dsgen.schema import Buffer
-from dsgen.storage.shards import sha256
+from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, sha256
 
 MANIFEST = "dataset.json"
+REQUIRED = ("effect", "resolution", "spp", "attributes", "reference", "samples", "shards")
+SHARD_PATH = re.compile(r"(train|val|test)/[^/\\]+\.tar")
+"""The only shard paths a manifest may list: inside the data set, one split folder deep."""
 
 
-def shard_count(path: Path) -> int:
-    """Number of samples in a shard (its json members)."""
-    with tarfile.open(path) as tar:
-        return sum(1 for name in tar.getnames() if name.endswith(".json"))
+def _write(out: Path, manifest: dict) -> None:
+    atomic_write(out / MANIFEST, json.dumps(manifest, indent=2))
 
 
 def write(
@@ -25,16 +26,22 @@ def write(
     attributes: list[Buffer],
     reference: Buffer,
     scenes: dict[str, list[str]],
-    shards: list[str],
+    shards: dict[str, int],
     versions: dict[str, str],
     files: dict[str, dict] | None = None,
 ) -> dict:
-    """Write the manifest for the complete shards among `shards` (paths relative to `out`)."""
+    """Write the manifest for the complete shards among `shards` (paths relative to `out`, with
+    the samples each must hold); a shard with another count is damaged and refused."""
     entries, missing = [], []
-    for rel in shards:
+    for rel, count in shards.items():
         path = out / rel
         if path.exists():
-            entries.append({"path": rel, "samples": shard_count(path), "sha256": sha256(path)})
+            if count_samples(path) != count:
+                raise DamagedShard(
+                    f"shard '{path}' holds {count_samples(path)} samples, expected {count}: "
+                    "damaged; delete it and render again"
+                )
+            entries.append({"path": rel, "samples": count, "sha256": sha256(path)})
         else:
             missing.append(rel)
     manifest = {
@@ -61,27 +68,65 @@ def write(
         },
         "shards": entries,
     }
-    tmp = out / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=2))
-    tmp.replace(out / MANIFEST)
+    _write(out, manifest)
     return manifest
 
 
-def read(out: Path) -> dict:
-    """The manifest of a data set folder; a clear error if there is none."""
+def read(out: Path, strict: bool = True) -> dict:
+    """The manifest of a data set folder. A missing or unreadable manifest, a missing key or a
+    shard path outside the data set is one clear error; `strict=False` leaves the shard paths
+    to the caller (verify reports them)."""
     path = Path(out) / MANIFEST
     if not path.is_file():
         raise ValueError(f"'{out}' is not a dsgen data set (no {MANIFEST})")
-    return json.loads(path.read_text())
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"'{path}' is not valid JSON ({e}); run `dsgen verify`") from e
+    missing = [k for k in REQUIRED if not isinstance(meta, dict) or k not in meta]
+    if missing:
+        raise ValueError(f"'{path}' lacks {', '.join(missing)}; expected a dsgen manifest")
+    for entry in meta["shards"]:
+        if not isinstance(entry, dict) or {"path", "samples", "sha256"} - entry.keys():
+            raise ValueError(f"'{path}': shard entry {entry!r} needs path, samples and sha256")
+        if strict and not is_shard_path(entry["path"]):
+            raise ValueError(f"'{path}': {bad_path(entry['path'])}")
+    return meta
 
 
-def refresh(out: Path, meta: dict) -> dict:
-    """Rewrite `meta` for folder `out`: shards as found on disk, with counts and checksums."""
-    entries = []
-    for split in ("train", "val", "test"):
-        for path in sorted((out / split).glob("*.tar")):
-            rel = f"{split}/{path.name}"
-            entries.append({"path": rel, "samples": shard_count(path), "sha256": sha256(path)})
+def is_shard_path(rel: str) -> bool:
+    return isinstance(rel, str) and SHARD_PATH.fullmatch(rel) is not None
+
+
+def bad_path(rel) -> str:
+    return f"shard path {rel!r} leaves the data set; expected train|val|test/<name>.tar"
+
+
+def check_shards(ds: Path, meta: dict, splits: tuple[str, ...] | None = None) -> None:
+    """Every listed shard (of `splits`) exists with the sha256 and sample count dataset.json
+    recorded; DamagedShard naming the first that does not. Commands that read a data set call
+    this first, so damaged data is refused, never read or re-hashed into looking healthy."""
+    for entry in meta["shards"]:
+        if splits is not None and entry["path"].split("/")[0] not in splits:
+            continue
+        path = Path(ds) / entry["path"]
+        if not path.is_file():
+            raise DamagedShard(f"shard '{path}' in {MANIFEST} is missing; run `dsgen verify`")
+        if sha256(path) != entry["sha256"] or count_samples(path) != entry["samples"]:
+            raise DamagedShard(
+                f"shard '{path}' differs from {MANIFEST} (sha256 or sample count): damaged; "
+                "run `dsgen verify`"
+            )
+
+
+def rewrite(out: Path, meta: dict, kept: list[dict], new: list[str]) -> dict:
+    """Write `meta` for folder `out` with the shard entries `kept` (checked against their
+    manifest) and the shards `new` that this command wrote (hashed now)."""
+    entries = [*kept]
+    for rel in new:
+        path = out / rel
+        entries.append({"path": rel, "samples": count_samples(path), "sha256": sha256(path)})
+    entries.sort(key=lambda e: (("train", "val", "test").index(e["path"].split("/")[0]), e["path"]))
     meta = dict(meta)
     meta["shards"] = entries
     meta["missing_shards"] = []
@@ -90,7 +135,5 @@ def refresh(out: Path, meta: dict) -> dict:
         split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
         for split in ("train", "val", "test")
     }
-    tmp = out / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2))
-    tmp.replace(out / MANIFEST)
+    _write(out, meta)
     return meta

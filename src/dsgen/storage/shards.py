@@ -1,16 +1,75 @@
-"""WebDataset-style tar shards: members `<key>.<ext>`, written atomically, bytes reproducible."""
+"""WebDataset-style tar shards: members `<key>.<ext>`, written atomically, bytes reproducible.
+
+A shard is written to a temporary file named after its writer (`<shard>.<id>.<pid>@<host>.tmp`)
+and renamed when complete, so a reader never sees half a shard and a cleanup removes only the
+temporaries of writers that are gone, never those of a render still running beside it.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import io
 import os
+import re
+import socket
 import tarfile
 import uuid
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
 TMP_SUFFIX = ".tmp"
+_OWNED = re.compile(r"\.[0-9a-f]{12}\.(?P<pid>\d+)@(?P<host>[^/]+)\.tmp$")
+
+
+class DamagedShard(ValueError):
+    """A shard that cannot be read, or that differs from what its data set recorded."""
+
+
+def owned_tmp(path: Path) -> Path:
+    """A temporary name for `path` that no other writer uses and that names this process."""
+    path = Path(path)
+    return path.with_name(
+        f"{path.name}.{uuid.uuid4().hex[:12]}.{os.getpid()}@{socket.gethostname()}{TMP_SUFFIX}"
+    )
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def is_stale(tmp: Path) -> bool:
+    """Whether a temporary file's writer is gone: a process of this host that no longer runs,
+    or a name without an owner (written by dsgen before temporaries were owned). Temporaries
+    of other hosts are never judged here (their writers may be running)."""
+    m = _OWNED.search(Path(tmp).name)
+    if m is None:
+        return True
+    return m["host"] == socket.gethostname() and not _alive(int(m["pid"]))
+
+
+def temporaries(folder: Path) -> list[Path]:
+    """Temporary files of shard and manifest writers under a data set folder."""
+    folder = Path(folder)
+    return sorted([*folder.glob(f"*{TMP_SUFFIX}"), *folder.glob(f"*/*{TMP_SUFFIX}")])
+
+
+def remove_stale(folder: Path) -> list[Path]:
+    """Delete the stale temporaries under `folder`; those still being written stay. Returns the
+    ones left (their writers run, here or on another host)."""
+    left = []
+    for tmp in temporaries(folder):
+        if is_stale(tmp):
+            tmp.unlink(missing_ok=True)
+        else:
+            left.append(tmp)
+    return left
 
 
 def _member(name: str, data: bytes) -> tuple[tarfile.TarInfo, io.BytesIO]:
@@ -31,7 +90,7 @@ class ShardWriter:
     def __init__(self, path: Path):
         self.path = Path(path)
         # Unique per writer: a retried or duplicated task never writes into another's file.
-        self.tmp = self.path.with_name(f"{self.path.name}.{uuid.uuid4().hex[:12]}{TMP_SUFFIX}")
+        self.tmp = owned_tmp(self.path)
         self.count = 0
 
     def __enter__(self) -> ShardWriter:
@@ -48,26 +107,60 @@ class ShardWriter:
         self.count += 1
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self._tar.close()
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
+        try:
+            self._tar.close()
+            if exc_type is None:
+                durable_replace(self.tmp, self.path)
+        finally:
+            self.tmp.unlink(missing_ok=True)  # gone after a rename; removed after a failure
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write a whole file under a temporary name and rename it into place: a reader (or a
+    crash) sees the old file or the new one, never a part."""
+    path = Path(path)
+    tmp = owned_tmp(path)
+    try:
+        tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+        durable_replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def durable_replace(tmp: Path, path: Path) -> None:
+    """Rename a complete file into place after its bytes reached the disk (fsync), so a crash
+    of the machine never leaves a shard that holds fewer bytes than its name promises."""
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
-    """Yield (key, {ext: bytes}) per sample of a shard, in the order they were written."""
-    with tarfile.open(path, "r") as tar:
-        key, members = None, {}
-        for info in tar:
-            k, _, ext = info.name.partition(".")
-            if k != key and members:
+    """Yield (key, {ext: bytes}) per sample of a shard, in the order they were written; a tar
+    that cannot be read raises DamagedShard naming the shard."""
+    try:
+        with tarfile.open(path, "r") as tar:
+            key, members = None, {}
+            for info in tar:
+                k, _, ext = info.name.partition(".")
+                if k != key and members:
+                    yield key, members
+                    members = {}
+                key = k
+                members[ext] = tar.extractfile(info).read()
+            if members:
                 yield key, members
-                members = {}
-            key = k
-            members[ext] = tar.extractfile(info).read()
-        if members:
-            yield key, members
+    except (tarfile.TarError, EOFError, zlib.error) as e:
+        raise DamagedShard(f"shard '{path}' is damaged ({e}); run `dsgen verify`") from e
+
+
+def count_samples(path: Path) -> int:
+    """Number of samples in a shard (its json members); DamagedShard if the tar is cut."""
+    try:
+        with tarfile.open(path) as tar:
+            return sum(1 for name in tar.getnames() if name.endswith(".json"))
+    except (tarfile.TarError, EOFError) as e:
+        raise DamagedShard(f"shard '{path}' is damaged ({e}); run `dsgen verify`") from e
 
 
 def sha256(path: Path) -> str:
