@@ -206,6 +206,13 @@ def snapshot(folder: Path) -> dict[str, bytes]:
         (["--ao-radius", "-1"], "--ao-radius must be > 0, got -1.0"),
         (["--variant", "scalar_spectral"], "unknown variant 'scalar_spectral'"),
         (["--attributes", "Ps,Qs"], "unknown attribute 'Qs'"),
+        (["--ao-radius", "inf"], "ao parameter radius: expected a finite number, got inf"),
+        (["--param", "radius=nan"], "ao parameter radius: expected a finite number, got nan"),
+        (["--seed", "-1"], "--seed must be in [0, 2^32), got -1"),
+        (["--min-coverage", "1.5"], "--min-coverage must be in [0, 1], got 1.5"),
+        (["--threads", "-2"], "--threads must be >= 0 (0: all cores), got -2"),
+        (["--workers", "0"], "--workers must be >= 1, got 0"),
+        (["--res", "100000"], "--res 100000: one view needs about"),
     ],
 )
 def test_bad_values_fail_with_one_line(recipes, tmp_path, args, message):
@@ -283,3 +290,18 @@ def test_preview_writes_contact_sheets(dataset, tmp_path):
 def test_preview_of_a_folder_without_data_set(tmp_path):
     result = run("preview", str(tmp_path))
     assert result.exit_code == 2 and "is not a dsgen data set" in result.output
+
+
+def test_preview_needs_one_sample_or_more(dataset, tmp_path):
+    result = run("preview", str(dataset), "--n", "0", "--out", str(tmp_path / "pv"))
+    assert result.exit_code == 2 and "--n must be >= 1 samples per split, got 0" in result.output
+    assert not (tmp_path / "pv").exists()
+
+
+def test_a_broken_recipe_in_dsgen_scenes_is_one_line(tmp_path, monkeypatch):
+    (tmp_path / "bad.toml").write_text('name = "bad"\nsplit = "train"\n[[mesh]\n')
+    monkeypatch.setenv("DSGEN_SCENES", str(tmp_path))
+    result = run("scenes", "list")
+    assert result.exit_code == 2, result.output
+    assert "cannot read scene recipe" in result.output and "bad.toml" in result.output
+    assert len(result.output.strip().splitlines()) == 1

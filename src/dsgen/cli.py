@@ -286,6 +286,8 @@ def stats_cmd(
 
     from dsgen.datasets import stats
 
+    if json_out and not json_out.parent.is_dir():
+        raise ValueError(f"--json '{json_out}': its folder does not exist")
     table = stats(dataset)
     if json_out:
         try:
@@ -357,7 +359,8 @@ def train_cmd(
         int, _opt("Decoded training samples kept in memory, MiB per loader process (0: none).")
     ] = 4096,
     precision: Annotated[
-        str, _opt("auto (fp16 on CUDA, fp32 on CPU), fp32, bf16 (AVX-512 BF16 CPUs, GPUs), fp16.")
+        str,
+        _opt("auto (fp16 on CUDA, bf16 on CPUs with BF16, else fp32), fp32, bf16, fp16 (CUDA)."),
     ] = "auto",
     resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
 ):
@@ -597,6 +600,8 @@ def write_envmaps(
     """(Re)generate the built-in procedural environment maps (sky, studio) as EXR files."""
     from dsgen.scene.envmaps import write_builtin
 
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out}' is a file; expected a folder")
     for path in write_builtin(out):
         typer.echo(str(path))
 
@@ -608,9 +613,9 @@ def scenes_list():
     from dsgen.scene.generators import get_generator
     from dsgen.scene.recipe import builtin_recipes, load
 
+    scenes = [(r, load(r)) for r in builtin_recipes().values()]  # all checked, then printed
     typer.echo(f"{'name':<12} {'split':<6} {'objects':>7} {'triangles':>10}  description")
-    for r in builtin_recipes().values():
-        s = load(r)
+    for r, s in scenes:
         desc = get_generator(r.generator).description if r.generator else r.path.name
         typer.echo(f"{r.name:<12} {r.split:<6} {len(s.objects):>7} {s.triangles:>10}  {desc}")
 

@@ -46,9 +46,17 @@ def _progress(total: int, label: str, show: bool) -> tuple[Progress, int]:
 
 
 def _layout(meta: dict) -> tuple[list, object]:
-    attrs = [ATTRIBUTES[n] for n in meta["attributes"]]
-    (ref,) = [REFERENCES[n] for n in meta["reference"]]
-    return attrs, ref
+    """The stored buffers and the reference a manifest names; one clear error for names that
+    are not in the schema."""
+    unknown = [n for n in meta["attributes"] if n not in ATTRIBUTES]
+    if unknown:
+        raise ValueError(f"dataset.json names unknown attributes {unknown}; run `dsgen verify`")
+    refs = list(meta["reference"])
+    if len(refs) != 1 or refs[0] not in REFERENCES:
+        raise ValueError(
+            f"dataset.json names reference {refs}; expected one of {', '.join(REFERENCES)}"
+        )
+    return [ATTRIBUTES[n] for n in meta["attributes"]], REFERENCES[refs[0]]
 
 
 def base_shards(ds: Path, meta: dict) -> list[str]:

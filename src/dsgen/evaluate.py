@@ -5,6 +5,7 @@ budgets at 768 x 512, and a picture of input / network / baselines / reference."
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -268,6 +269,8 @@ def score_baseline(
 ) -> dict:
     """One classic shader on a split: the table as `evaluate` writes it; with `out`, its images
     as <key>.<method>.exr and a contact sheet <method>-<split>.png."""
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise ValueError(f"--out '{out}' is a file; expected a folder")
     table, rows = score(ds, split, [m], device=device, images_out=out)
     if out is not None:
         atomic_write(Path(out) / f"{m.name}-{split}.json", json.dumps(table, indent=2))
@@ -292,15 +295,20 @@ def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
 def export_onnx(run: Path, path: Path, height: int = 256, width: int = 256) -> Path:
     """The network as ONNX for real-time renderers: dynamic batch and size, where height and
     width must be multiples of 2^(levels - 1) (the padding for other sizes is not exported)."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise ValueError(f"--onnx '{path}': its folder does not exist")
     model, layout, _ = load_model(run)
     x = torch.zeros(1, layout.in_channels, height, width)
+    buffer = io.BytesIO()
     torch.onnx.export(
         model,
         (x,),
-        str(path),
+        buffer,
         input_names=["attributes"],
         output_names=["shading"],
         dynamic_axes={"attributes": {0: "b", 2: "h", 3: "w"}, "shading": {0: "b", 2: "h", 3: "w"}},
         dynamo=False,
     )
-    return Path(path)
+    atomic_write(path, buffer.getvalue())
+    return path

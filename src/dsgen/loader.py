@@ -159,6 +159,8 @@ class ShardDataset(IterableDataset):
         cache_mb: int = 0,
     ):
         self.ds = Path(ds)
+        if split not in ("train", "val", "test"):
+            raise ValueError(f"--split must be train, val or test, got {split!r}")
         meta = manifest.read(self.ds)
         self.spec = get_effect(meta["effect"])
         self.layout = Layout.of(self.spec)

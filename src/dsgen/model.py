@@ -22,6 +22,17 @@ SLOPE = 0.01
 INITS = ("he", "torch")
 
 
+def check_shape(u0: int, levels: int, kernel: int) -> None:
+    """The network shapes that exist: levels and u0 >= 1, an odd kernel, an even u0 for the
+    2^n convolution groups (checked before any weight is allocated)."""
+    if levels < 1 or u0 < 1 or kernel < 1 or kernel % 2 == 0:
+        raise ValueError(
+            f"need levels >= 1, u0 >= 1 and an odd kernel, got {levels}, {u0}, {kernel}"
+        )
+    if levels > 1 and u0 % 2:
+        raise ValueError(f"u0 must be even for 2^n convolution groups, got {u0}")
+
+
 class Step(nn.Module):
     """One convolution and its leaky ReLU; 'same' padding keeps the resolution."""
 
@@ -40,12 +51,7 @@ class DeepShader(nn.Module):
         super().__init__()
         if init not in INITS:
             raise ValueError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
-        if levels < 1 or u0 < 1 or kernel < 1 or kernel % 2 == 0:
-            raise ValueError(
-                f"need levels >= 1, u0 >= 1 and an odd kernel, got {levels}, {u0}, {kernel}"
-            )
-        if levels > 1 and u0 % 2:
-            raise ValueError(f"u0 must be even for 2^n convolution groups, got {u0}")
+        check_shape(u0, levels, kernel)
         self.levels = levels
         self.register_buffer("in_shift", torch.zeros(cin))
         self.register_buffer("in_scale", torch.ones(cin))

@@ -100,6 +100,8 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
     meta = manifest.read(dataset)
     manifest.check_shards(dataset, meta)
     out = Path(out) if out else dataset / "preview"
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out}' is a file; expected a folder")
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for split in ("train", "val", "test"):

@@ -25,6 +25,10 @@ def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
         ]
     else:
         names = [n.strip() for n in which.split(",") if n.strip()]
+        if not names:
+            raise ValueError(
+                f"--attributes {which!r} names no buffer; expected inputs, all or a list"
+            )
         for n in names:
             b = get_attribute(n)
             if b.filled_by != "attributes" and n not in spec.fills:

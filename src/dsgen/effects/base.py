@@ -121,10 +121,11 @@ def make_params(spec: EffectSpec, values: dict) -> Any:
         try:
             if kind in ("Range", Range):
                 kwargs[name] = Range.parse(value)
+                _finite(kwargs[name].lo), _finite(kwargs[name].hi)
             elif kind in ("bool", bool):
                 kwargs[name] = _boolean(value)
             elif kind in ("float", float):
-                kwargs[name] = float(value)
+                kwargs[name] = _finite(float(value))
             elif kind in ("int", int):
                 kwargs[name] = int(value)
             else:
@@ -132,6 +133,12 @@ def make_params(spec: EffectSpec, values: dict) -> Any:
         except ValueError as e:
             raise ValueError(f"{spec.name} parameter {name}: {e}") from None
     return spec.params(**kwargs)
+
+
+def _finite(x: float) -> float:
+    if not np.isfinite(x):
+        raise ValueError(f"expected a finite number, got {x}")
+    return x
 
 
 def _boolean(value) -> bool:

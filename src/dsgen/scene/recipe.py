@@ -51,6 +51,8 @@ class Recipe:
 def builtin_dir() -> Path:
     """The folder of built-in recipes: $DSGEN_SCENES, else `scenes/` of the source checkout."""
     env = os.environ.get("DSGEN_SCENES")
+    if env and not Path(env).is_dir():
+        raise SceneError(f"DSGEN_SCENES '{env}' is not a folder of scene recipes")
     return Path(env) if env else Path(__file__).resolve().parents[3] / "scenes"
 
 

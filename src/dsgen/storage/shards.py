@@ -119,6 +119,8 @@ def atomic_write(path: Path, data: bytes | str) -> None:
     """Write a whole file under a temporary name and rename it into place: a reader (or a
     crash) sees the old file or the new one, never a part."""
     path = Path(path)
+    if not path.parent.is_dir():
+        raise ValueError(f"'{path}': its folder '{path.parent}' does not exist")
     tmp = owned_tmp(path)
     try:
         tmp.write_bytes(data.encode() if isinstance(data, str) else data)
