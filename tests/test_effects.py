@@ -94,7 +94,10 @@ def test_params_parse_numbers_and_ranges():
         (["--effect", "dof", "--param", "coc"], "--param expects NAME=VALUE, got 'coc'"),
         (["--effect", "dof", "--param", "blur=3"], "has no parameter 'blur'"),
         (["--effect", "mb", "--param", "times=0"], "times must be >= 1, got 0"),
-        (["--effect", "dof", "--ao-radius", "2"], "has no parameter 'radius'"),
+        (
+            ["--effect", "dof", "--ao-radius", "2"],
+            "--ao-radius applies to ao, multi, do, not 'dof'",
+        ),
         (["--effect", "ao", "--attributes", "Ps,F"], "'F' is not filled by effect 'ao'"),
     ],
 )

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from dsgen.camera import look_at
-from dsgen.scene.recipe import SceneError, load, parse
+from dsgen.scene.model import SceneError
+from dsgen.scene.recipe import load, parse
 from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "wall.toml"

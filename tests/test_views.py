@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dsgen.camera import Camera, look_at, project
-from dsgen.views import SurfaceSampler, ViewConfig, sample_material, sample_view, view_rng
+from dsgen.seeds import view_rng
+from dsgen.views import SurfaceSampler, ViewConfig, sample_material, sample_view
 from tests.conftest import floor_and_wall
 
 

@@ -80,6 +80,15 @@ def options(
         os.environ["DSGEN_DEBUG"] = "1"
 
 
+ALIASES = {
+    "ao_radius": ("radius", ("ao", "multi", "do")),
+    "ao_weighting": ("weighting", ("ao", "multi")),
+    "gi_radius": ("radius", ("gi",)),
+    "envmap": ("envmap", ("ibl", "do")),
+}
+"""Shorthand render options: the effect parameter each sets, and the effects it applies to."""
+
+
 def _opt(help: str, **kw):
     return typer.Option(help=help, **kw)
 
@@ -121,9 +130,13 @@ def render(
             "see 'dsgen effects')."
         ),
     ] = None,
-    ao_radius: Annotated[float | None, _opt("AO radius, metres (ao, multi; default 1).")] = None,
-    ao_weighting: Annotated[str | None, _opt("AO weighting: cosine or uniform.")] = None,
-    gi_radius: Annotated[float | None, _opt("GI bounce radius, metres (default 2).")] = None,
+    ao_radius: Annotated[
+        float | None, _opt("AO radius, metres (ao, multi, do; default 1).")
+    ] = None,
+    ao_weighting: Annotated[
+        str | None, _opt("AO weighting: cosine or uniform (ao, multi).")
+    ] = None,
+    gi_radius: Annotated[float | None, _opt("GI bounce radius, metres (gi; default 2).")] = None,
     envmap: Annotated[
         str | None, _opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
     ] = None,
@@ -147,14 +160,19 @@ def render(
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     params = parse_params(param or [])
-    aliases = (
-        ("radius", ao_radius),
-        ("weighting", ao_weighting),
-        ("radius", gi_radius),
+    for option, value in (
+        ("ao_radius", ao_radius),
+        ("ao_weighting", ao_weighting),
+        ("gi_radius", gi_radius),
         ("envmap", envmap),
-    )
-    for name, value in aliases:
+    ):
         if value is not None:
+            name, effects = ALIASES[option]
+            if effect not in effects:
+                raise ValueError(
+                    f"--{option.replace('_', '-')} applies to {', '.join(effects)}, not {effect!r}"
+                    f" (use --param {name}=VALUE for the effect's own parameter)"
+                )
             params[name] = value
     cfg = RenderConfig(
         effect=effect,

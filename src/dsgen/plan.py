@@ -14,7 +14,8 @@ from pathlib import Path
 
 from dsgen.effects import get_effect
 from dsgen.effects.base import make_params, params_to_json
-from dsgen.scene.recipe import Recipe, SceneError, builtin_recipes, parse
+from dsgen.scene.model import SceneError
+from dsgen.scene.recipe import Recipe, builtin_recipes, parse
 from dsgen.storage.shards import atomic_write
 
 SPLITS = ("train", "val", "test")

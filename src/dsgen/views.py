@@ -13,7 +13,7 @@ import numpy as np
 
 from dsgen.camera import Camera, look_at
 from dsgen.scene.model import Material, PointLight, Scene
-from dsgen.scene.recipe import scene_key
+from dsgen.seeds import view_rng
 
 
 class Probe(Protocol):
@@ -69,17 +69,6 @@ class View:
             "render_seed": self.seed,
             "view_tries": self.tries,
         }
-
-
-def view_rng(seed: int, scene: str, index: int) -> np.random.Generator:
-    """The one RNG of a view."""
-    return np.random.default_rng([seed, scene_key(scene), index])
-
-
-def effect_rng(seed: int, scene: str, index: int) -> np.random.Generator:
-    """The effect's own RNG for a view: separate from the view's, so that every effect sees the
-    same cameras and lights for the same (seed, scene, index)."""
-    return np.random.default_rng([seed, scene_key(scene), index, 1])
 
 
 class SurfaceSampler:

@@ -23,8 +23,9 @@ from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
 from dsgen.schema import REFERENCES
+from dsgen.seeds import effect_rng
 from dsgen.storage.shards import ShardWriter, atomic_write
-from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, effect_rng, sample_view
+from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, sample_view
 
 
 class Renderer:

@@ -7,14 +7,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from dsgen.scene.model import Material, SceneObject
+from dsgen.scene.model import Material, SceneError, SceneObject
 
 TRIMESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
 
 
 def _check(name: str, vertices: np.ndarray, faces: np.ndarray, where: str) -> None:
-    from dsgen.scene.recipe import SceneError
-
     if not np.all(np.isfinite(vertices)):
         bad = int((~np.isfinite(vertices)).any(axis=1).sum())
         raise SceneError(f"{where}: mesh {name!r} has {bad} non-finite vertices")
@@ -39,7 +37,6 @@ def from_trimeshes(
 
 def load_file(path: Path, material: Material | None) -> list[SceneObject]:
     """Objects of one mesh file; each geometry of a multi-part file is its own object."""
-    from dsgen.scene.recipe import SceneError
 
     path = Path(path)
     if not path.is_file():
@@ -71,7 +68,6 @@ def load_file(path: Path, material: Material | None) -> list[SceneObject]:
 def _load_mitsuba_xml(path: Path, material: Material | None) -> list[SceneObject]:
     """Meshes of a Mitsuba scene file, with their to_world applied."""
     from dsgen import backend
-    from dsgen.scene.recipe import SceneError
 
     backend.variant()
     import mitsuba as mi

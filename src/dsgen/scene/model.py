@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+class SceneError(ValueError):
+    """A recipe or mesh that cannot become a scene; the message names the bad value."""
+
+
 @dataclass(frozen=True)
 class Material:
     """Per-object material: normalised modified Phong plus a mean free path for subsurface."""

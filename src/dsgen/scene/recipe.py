@@ -8,21 +8,17 @@ from __future__ import annotations
 
 import os
 import tomllib
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from dsgen.scene.model import CameraSpec, Material, PointLight, Scene, SceneObject
+from dsgen.scene.model import CameraSpec, Material, PointLight, Scene, SceneError, SceneObject
+from dsgen.seeds import scene_key
 
 SPLITS = ("train", "test")
 # Z-up (Blender) to Y-up: a -90 degree rotation about x, (x, y, z) -> (x, z, -y).
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-
-
-class SceneError(ValueError):
-    """A recipe or mesh that cannot become a scene; the message names the bad value."""
 
 
 @dataclass(frozen=True)
@@ -141,11 +137,6 @@ def parse(path: Path) -> Recipe:
         light=light,
         up_axis=up_axis,
     )
-
-
-def scene_key(name: str) -> int:
-    """A stable 32-bit number for a scene name, one input of every per-view seed."""
-    return zlib.crc32(name.encode())
 
 
 def _to_world(recipe: Recipe, points) -> tuple[float, float, float]:

@@ -17,7 +17,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from dsgen.effects.ao import WEIGHTINGS
+WEIGHTINGS = ("cosine", "uniform")
+"""The plugin's `weighting` values (validated here: the renderer knows no effect)."""
 
 
 def occlusion(

@@ -1,0 +1,92 @@
+"""The package's layers import one way: the import graph of src/dsgen, read from the source (every
+import, function-level ones included), has no cycle, and no module imports a layer above its own."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import dsgen
+
+ROOT = Path(dsgen.__file__).parent
+
+LAYERS = [
+    ("dsgen.schema", "dsgen.camera", "dsgen.backend", "dsgen.seeds"),
+    ("dsgen.scene", "dsgen.storage"),
+    (
+        "dsgen.render.geometry",
+        "dsgen.render.materials",
+        "dsgen.render.film",
+        "dsgen.render.shading",
+        "dsgen.render.attributes",
+        "dsgen.render.environment",
+        "dsgen.render.jit",
+        "dsgen.render.sensor",
+        "dsgen.render.integrators",
+    ),
+]
+"""The lower layers, bottom first; everything else sits above them (issue 13 moves on from here)."""
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports() -> dict[str, set[str]]:
+    """Module -> the dsgen modules it imports anywhere in its source."""
+    modules = {module_name(p): p for p in ROOT.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*up, *([node.module] if node.module else [])])
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                           for a in node.names]  # fmt: skip
+            found |= {t for t in targets if t in modules and t != name}
+        graph[name] = found
+    return graph
+
+
+def layer(name: str) -> int:
+    for i, members in enumerate(LAYERS):
+        if any(name == m or name.startswith(m + ".") for m in members):
+            return i
+    return len(LAYERS)
+
+
+def test_the_import_graph_has_no_cycle():
+    graph = imports()
+    state: dict[str, int] = {}
+
+    def visit(n: str, path: list[str]) -> None:
+        state[n] = 1
+        for m in sorted(graph[n]):
+            assert state.get(m) != 1, " -> ".join([*path, m])
+            if m not in state:
+                visit(m, [*path, m])
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n, [n])
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    upward = sorted(
+        f"{a} -> {b}" for a, targets in imports().items() for b in targets if layer(b) > layer(a)
+    )
+    assert upward == []
+
+
+def test_the_graph_sees_function_level_imports():
+    """The reader itself: the effect's function-level import of its integrator is an edge."""
+    assert "dsgen.render.integrators.ao" in imports()["dsgen.effects.ao"]
