@@ -52,12 +52,12 @@ def main() -> None:
 
     from dsgen.effects.ao import AOParams, make_renderer
     from dsgen.effects.base import ViewContext
-    from dsgen.plan import RenderConfig
+    from dsgen.pipeline.plan import RenderConfig
+    from dsgen.pipeline.run import render_dataset
     from dsgen.render.attributes import render_attributes
     from dsgen.render.film import pixel_centre_rays, sample_rays
     from dsgen.render.geometry import RenderScene
     from dsgen.render.materials import MaterialTable, TexturePool
-    from dsgen.render.run import render_dataset
     from dsgen.render.sensor import sensor_dict
     from dsgen.scene import recipe, textures
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view

@@ -18,7 +18,7 @@ from dsgen.effects import EFFECTS
 from dsgen.evaluate import device_name
 from dsgen.loader import Layout, ShardDataset
 from dsgen.model import DeepShader
-from dsgen.plan import RenderConfig
+from dsgen.pipeline.plan import RenderConfig
 from dsgen.storage import manifest
 
 SCENE = "office"
@@ -32,7 +32,7 @@ def frame_of(ds: Path, device: torch.device) -> Frame:
 
 
 def main() -> None:
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     backend.variant()
     header("dsgen baselines benchmark: ms per 768 x 512 frame")

@@ -28,9 +28,9 @@ VIEWS = 3
 def per_view(effect: str, tmp: Path) -> tuple[float, float, int]:
     """(wall seconds per view, reference seconds per view, spp) over VIEWS views."""
     from dsgen.effects import get_effect
-    from dsgen.plan import RenderConfig
-    from dsgen.render.run import render_dataset
-    from dsgen.render.worker import TIMING_DIR
+    from dsgen.pipeline.plan import RenderConfig
+    from dsgen.pipeline.run import render_dataset
+    from dsgen.pipeline.worker import TIMING_DIR
 
     def run(views: int, out: Path):
         cfg = RenderConfig(

@@ -10,13 +10,13 @@ from pathlib import Path
 from bench_ao import SCENE, header
 
 from dsgen import backend
-from dsgen.plan import RenderConfig
+from dsgen.pipeline.plan import RenderConfig
 
 VIEWS = 48
 
 
 def views_per_s(out: Path, **kwargs) -> float:
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = RenderConfig(
         effect=kwargs.pop("effect"),

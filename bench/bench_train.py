@@ -18,7 +18,7 @@ from dsgen.effects import EFFECTS
 from dsgen.loader import Layout, ShardDataset
 from dsgen.losses import dssim
 from dsgen.model import DeepShader, parameter_count
-from dsgen.plan import RenderConfig
+from dsgen.pipeline.plan import RenderConfig
 from dsgen.timing import network_ms
 from dsgen.train import TrainConfig, train
 
@@ -70,7 +70,7 @@ def loader_ms(ds: Path, cache_mb: int, crop: int) -> float:
 
 
 def main() -> None:
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     backend.variant()
     header("dsgen training benchmark")

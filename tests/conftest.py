@@ -102,7 +102,7 @@ def write_recipe(folder, name: str, split: str, meshes: dict) -> Path:
 
 def tiny(scenes, effect: str, **overrides):
     """A RenderConfig for tests: one 16 x 16 train view at 2 spp of `scenes`, no val or test."""
-    from dsgen.plan import RenderConfig
+    from dsgen.pipeline.plan import RenderConfig
 
     scenes = tuple(map(str, scenes)) if isinstance(scenes, list | tuple) else (str(scenes),)
     base = {"views": 1, "test_views": 0, "val_fraction": 0.0, "res": 16, "spp": 2}

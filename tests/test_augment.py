@@ -18,7 +18,7 @@ import trimesh
 from dsgen import augment
 from dsgen.camera import Camera, look_at, project
 from dsgen.effects import EFFECTS
-from dsgen.plan import RenderConfig
+from dsgen.pipeline.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.storage.shards import read_samples
@@ -39,7 +39,7 @@ def recipe(tmp_path_factory):
 @pytest.fixture(scope="module")
 def rendered(recipe, tmp_path_factory, mi):
     """One sample per effect (all its buffers), 24x20 so that rotations change the image size."""
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     out = {}
     root = tmp_path_factory.mktemp("effects")
@@ -154,7 +154,7 @@ def test_group_table_and_round_trips(rendered):
 
 def test_online_transform_equals_the_baked_sample(recipe, tmp_path, mi):
     from dsgen.datasets import augment_dataset
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = tiny(recipe, "ao", views=2, attributes="all")
     render_dataset(cfg, tmp_path / "ds", show_progress=False)
@@ -210,7 +210,7 @@ def test_a_mirrored_scene_renders_as_the_flipped_image(mi):
 
 def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
     from dsgen.datasets import augment_dataset
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = RenderConfig(
         effect="ibl", scenes=(str(recipe),), views=1, test_views=0, val_fraction=0.0, res=16, spp=2
@@ -233,7 +233,7 @@ def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
 
 
 def dataset_with_shards(recipe, out: Path, views: int = 12):
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = tiny(recipe, "ao", views=views, val_fraction=0.25, res=24, shard_size=1)
     render_dataset(cfg, out, show_progress=False)
@@ -334,7 +334,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
 
 def test_stats_and_merge(recipe, tmp_path, mi):
     from dsgen.datasets import merge, stats
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     dataset_with_shards(recipe, tmp_path / "x", views=4)
     table = stats(tmp_path / "x", show_progress=False)

@@ -36,8 +36,8 @@ def run(*args: str):
 def test_sets(tmp_path_factory, mi) -> dict:
     """A small rendered test split per effect with a classic shader: the 4 built-in test scenes,
     2 views each, 96 px, the network inputs and mask stored (as a user's data set)."""
-    from dsgen.plan import RenderConfig
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.plan import RenderConfig
+    from dsgen.pipeline.run import render_dataset
 
     root = tmp_path_factory.mktemp("bl")
     out = {}
@@ -245,8 +245,8 @@ def test_evaluate_command_bad_baseline_settings(test_sets, tmp_path, args, messa
 
 
 def test_evaluate_same_time_and_report(tmp_path, mi):
-    from dsgen.plan import RenderConfig
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.plan import RenderConfig
+    from dsgen.pipeline.run import render_dataset
     from dsgen.train import TrainConfig, train
 
     ds = tmp_path / "ao"

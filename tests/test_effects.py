@@ -39,7 +39,7 @@ def exr_channels(data: bytes) -> list[str]:
 @pytest.mark.parametrize("name", list(EFFECTS))
 @pytest.mark.parametrize("which", ["inputs", "all"])
 def test_every_effect_renders_a_shard_with_its_declared_channels(mi, recipe, tmp_path, name, which):
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     spec = get_effect(name)
     cfg = tiny(recipe, name, attributes=which)
@@ -120,7 +120,7 @@ def test_effects_command_lists_every_effect_and_its_parameters():
 def test_environment_map_is_recorded_with_its_checksum(recipe, tmp_path, mi):
     import hashlib
 
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
     from dsgen.scene import envmaps
 
     cfg = tiny(recipe, "ibl", params={"envmap": "sky"})
@@ -156,7 +156,7 @@ def test_builtin_envmaps_are_what_the_generator_makes(tmp_path):
 
 
 def test_effect_parameters_are_recorded_per_view(recipe, tmp_path, mi):
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = tiny(recipe, "dof", views=2, params={"coc": "3:5"})
     render_dataset(cfg, tmp_path / "d", show_progress=False)

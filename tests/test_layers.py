@@ -24,8 +24,13 @@ LAYERS = [
         "dsgen.render.sensor",
         "dsgen.render.integrators",
     ),
+    ("dsgen.effects",),
+    ("dsgen.sample", "dsgen.views"),
+    ("dsgen.pipeline",),
 ]
-"""The lower layers, bottom first; everything else sits above them (issue 13 moves on from here)."""
+"""The layers, bottom first (the package's own `dsgen/__init__.py`, its version, is at the
+bottom); every other module (data-set tools, loader, training, evaluation, baselines, cli) sits
+above them."""
 
 
 def module_name(path: Path) -> str:
@@ -57,6 +62,8 @@ def imports() -> dict[str, set[str]]:
 
 
 def layer(name: str) -> int:
+    if name == "dsgen":
+        return 0
     for i, members in enumerate(LAYERS):
         if any(name == m or name.startswith(m + ".") for m in members):
             return i
@@ -88,5 +95,8 @@ def test_no_module_imports_a_layer_above_its_own():
 
 
 def test_the_graph_sees_function_level_imports():
-    """The reader itself: the effect's function-level import of its integrator is an edge."""
-    assert "dsgen.render.integrators.ao" in imports()["dsgen.effects.ao"]
+    """The reader itself: the effect's function-level import of its integrator is an edge, and
+    the command line is at the top, imported by nobody."""
+    graph = imports()
+    assert "dsgen.render.integrators.ao" in graph["dsgen.effects.ao"]
+    assert [a for a, targets in graph.items() if "dsgen.cli" in targets] == ["dsgen.__main__"]

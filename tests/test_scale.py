@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from dsgen.plan import RenderConfig
+from dsgen.pipeline.plan import RenderConfig
 from tests.conftest import ball, ground, write_recipe
 
 VIEWS = 8
@@ -61,7 +61,7 @@ def test_two_worker_processes_write_the_sequential_bytes(recipe, sequential, tmp
 
 def test_a_ray_cluster_writes_the_sequential_bytes(recipe, sequential, tmp_path, mi):
     ray = pytest.importorskip("ray")
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
@@ -160,7 +160,7 @@ def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_pat
 
 
 def test_ddp_training_on_two_cpu_processes(recipe, tmp_path, mi):
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     cfg = RenderConfig(
         effect="ao",

@@ -28,7 +28,7 @@ def recipe(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def datasets(recipe, tmp_path_factory, mi):
-    from dsgen.render.run import render_dataset
+    from dsgen.pipeline.run import render_dataset
 
     root = tmp_path_factory.mktemp("trds")
     out = {}

@@ -153,7 +153,7 @@ def render(
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
-    from dsgen.plan import RenderConfig
+    from dsgen.pipeline.plan import RenderConfig
 
     if threads < 0:
         raise ValueError(f"--threads must be >= 0 (0: all cores), got {threads}")
@@ -194,8 +194,8 @@ def render(
         params=params,
     )
     cfg.resolved()
-    from dsgen.render.run import check_out, render_dataset
-    from dsgen.render.run import finalize as finalize_dataset
+    from dsgen.pipeline.run import check_out, render_dataset
+    from dsgen.pipeline.run import finalize as finalize_dataset
 
     check_out(out)
     if finalize:

@@ -1,1 +1,3 @@
-"""The renderer side: the only part of dsgen that imports mitsuba and drjit."""
+"""Renderer primitives (geometry, materials, shading, film, attributes, environment maps,
+integrators): they know no effect, and they are the only modules that import mitsuba and drjit
+at module level."""

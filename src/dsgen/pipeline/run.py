@@ -15,7 +15,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dsgen.plan import RenderConfig, Task, check_config, plan, resolve_scenes, save_config
+from dsgen.pipeline.plan import RenderConfig, Task, check_config, plan, resolve_scenes, save_config
 from dsgen.scene.recipe import load
 from dsgen.storage import manifest
 from dsgen.storage.shards import remove_stale
@@ -78,7 +78,7 @@ def render_dataset(
 ) -> RenderReport:
     """Render the tasks of `cfg` (or a slice) into `out`, skipping complete shards; a full run
     writes dataset.json, a slice leaves that to `finalize` once every slice is done."""
-    from dsgen.render import executors
+    from dsgen.pipeline import executors
 
     start = time.perf_counter()
     out = Path(out)

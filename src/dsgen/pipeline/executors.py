@@ -15,7 +15,7 @@ from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
 
-from dsgen.plan import RenderConfig, Task
+from dsgen.pipeline.plan import RenderConfig, Task
 
 EXECUTORS = ("local", "ray")
 
@@ -33,7 +33,7 @@ def _worker_renderer(cfg_json: dict, variant: str | None, threads: int):
 
         backend.variant(variant)  # before any renderer module is imported
         backend.set_threads(threads)
-        from dsgen.render.worker import Renderer
+        from dsgen.pipeline.worker import Renderer
 
         _renderer = Renderer(RenderConfig.from_json(cfg_json), variant)
     return _renderer

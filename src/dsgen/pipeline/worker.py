@@ -14,7 +14,7 @@ from pathlib import Path
 from dsgen import __version__, backend
 from dsgen.effects import get_effect
 from dsgen.effects.base import ViewContext, make_params
-from dsgen.plan import RenderConfig, Task, resolve_scenes
+from dsgen.pipeline.plan import RenderConfig, Task, resolve_scenes
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
