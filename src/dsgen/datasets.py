@@ -13,7 +13,7 @@ from dsgen import augment
 from dsgen.effects import get_effect
 from dsgen.sample import Sample
 from dsgen.sample import decode as decode_sample
-from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, manifest
 from dsgen.storage.shards import (
     DamagedShard,
@@ -29,7 +29,6 @@ from dsgen.storage.shards import (
     temporaries,
 )
 
-SPLITS = ("train", "val", "test")
 AUG_SUFFIX = "-aug"
 
 

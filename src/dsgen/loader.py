@@ -20,7 +20,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 from dsgen import augment
 from dsgen.effects import EffectSpec, get_effect
 from dsgen.sample import decode
-from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import manifest
 from dsgen.storage.shards import read_samples
 
@@ -159,7 +159,7 @@ class ShardDataset(IterableDataset):
         cache_mb: int = 0,
     ):
         self.ds = Path(ds)
-        if split not in ("train", "val", "test"):
+        if split not in SPLITS:
             raise ValueError(f"--split must be train, val or test, got {split!r}")
         meta = manifest.read(self.ds)
         self.spec = get_effect(meta["effect"])

@@ -9,7 +9,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from dsgen import sample as samples
-from dsgen.schema import REFERENCES
+from dsgen.schema import REFERENCES, SPLITS
 from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write, read_samples
 
@@ -104,7 +104,7 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
         raise ValueError(f"--out '{out}' is a file; expected a folder")
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for split in ("train", "val", "test"):
+    for split in SPLITS:
         rows = []
         for shard in (s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")):
             for key, members in read_samples(dataset / shard):

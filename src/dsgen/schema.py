@@ -7,6 +7,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+SPLITS = ("train", "val", "test")
+"""A data set's splits, in the order its manifest lists them."""
+
 _XYZ = ("X", "Y", "Z")
 _RGB = ("R", "G", "B")
 

@@ -18,7 +18,6 @@ from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import Recipe, builtin_recipes, parse
 from dsgen.storage.shards import atomic_write
 
-SPLITS = ("train", "val", "test")
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from dsgen.scene.model import CameraSpec, Material, PointLight, Scene, SceneError, SceneObject
 from dsgen.seeds import scene_key
 
-SPLITS = ("train", "test")
+SCENE_SPLITS = ("train", "test")
+"""A recipe's split: its views go to train and val, or to test."""
 # Z-up (Blender) to Y-up: a -90 degree rotation about x, (x, y, z) -> (x, z, -y).
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 
@@ -55,7 +56,7 @@ def builtin_dir() -> Path:
 def builtin_recipes() -> dict[str, Recipe]:
     """Built-in recipes by name, train scenes first."""
     recipes = [parse(p) for p in sorted(builtin_dir().glob("*.toml"))]
-    recipes.sort(key=lambda r: (SPLITS.index(r.split), r.name))
+    recipes.sort(key=lambda r: (SCENE_SPLITS.index(r.split), r.name))
     return {r.name: r for r in recipes}
 
 
@@ -94,8 +95,8 @@ def parse(path: Path) -> Recipe:
     if unknown := set(d) - allowed:
         raise SceneError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(allowed)}")
     split = d.get("split", "test")
-    if split not in SPLITS:
-        raise SceneError(f"{path}: split must be one of {SPLITS}, got {split!r}")
+    if split not in SCENE_SPLITS:
+        raise SceneError(f"{path}: split must be one of {SCENE_SPLITS}, got {split!r}")
     up_axis = d.get("up_axis", "y")
     if up_axis not in ("y", "z"):
         raise SceneError(f"{path}: up_axis must be 'y' or 'z', got {up_axis!r}")

@@ -6,7 +6,7 @@ import json
 import re
 from pathlib import Path
 
-from dsgen.schema import Buffer
+from dsgen.schema import SPLITS, Buffer
 from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, sha256
 
 MANIFEST = "dataset.json"
@@ -64,7 +64,7 @@ def write(
         "missing_shards": missing,
         "samples": {
             split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
-            for split in ("train", "val", "test")
+            for split in SPLITS
         },
         "shards": entries,
     }
@@ -126,14 +126,14 @@ def rewrite(out: Path, meta: dict, kept: list[dict], new: list[str]) -> dict:
     for rel in new:
         path = out / rel
         entries.append({"path": rel, "samples": count_samples(path), "sha256": sha256(path)})
-    entries.sort(key=lambda e: (("train", "val", "test").index(e["path"].split("/")[0]), e["path"]))
+    entries.sort(key=lambda e: (SPLITS.index(e["path"].split("/")[0]), e["path"]))
     meta = dict(meta)
     meta["shards"] = entries
     meta["missing_shards"] = []
     meta["complete"] = True
     meta["samples"] = {
         split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
-        for split in ("train", "val", "test")
+        for split in SPLITS
     }
     _write(out, meta)
     return meta
