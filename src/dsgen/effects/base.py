@@ -72,7 +72,7 @@ class EffectOutput:
     params: dict = field(default_factory=dict)
 
 
-Renderer = Callable[[ViewContext], EffectOutput]
+EffectRenderer = Callable[[ViewContext], EffectOutput]
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class EffectSpec:
     """One network for single colour channels (Table 1 "Mono"), else one for RGB."""
     params: type
     """Frozen dataclass of the effect's parameters, each field with a default."""
-    make_renderer: Callable[[Any], Renderer]
+    make_renderer: Callable[[Any], EffectRenderer]
     """params -> view renderer; imports the renderer side."""
     u0: int = 16
     """Kernels on level 0; defaults are Table 1's most common row (u0 16, 5 levels, 3 x 3)."""

@@ -1,6 +1,6 @@
 """Where render tasks run: this process, local worker processes, or a Ray cluster.
 
-Every executor runs the same `Renderer.run_task` on the same deterministic tasks; a shard is
+Every executor runs the same `TaskRenderer.run_task` on the same deterministic tasks; a shard is
 written under a unique temporary name and renamed when complete, so a task that is retried, runs
 twice, or dies midway never corrupts or duplicates a shard.
 """
@@ -26,16 +26,16 @@ _renderer = None
 
 
 def _worker_renderer(cfg_json: dict, variant: str | None, threads: int):
-    """This process's Renderer for the config (one per process, reused across its tasks)."""
+    """This process's TaskRenderer for the config (one per process, reused across its tasks)."""
     global _renderer
     if _renderer is None or _renderer.cfg.to_json() != cfg_json:
         from dsgen import backend
 
         backend.variant(variant)  # before any renderer module is imported
         backend.set_threads(threads)
-        from dsgen.pipeline.worker import Renderer
+        from dsgen.pipeline.worker import TaskRenderer
 
-        _renderer = Renderer(RenderConfig.from_json(cfg_json), variant)
+        _renderer = TaskRenderer(RenderConfig.from_json(cfg_json), variant)
     return _renderer
 
 
@@ -53,7 +53,7 @@ def run_task(
 
 
 def local_renderer(cfg: RenderConfig, variant: str | None, threads: int):
-    """The Renderer this process uses for `cfg` (created once)."""
+    """The TaskRenderer this process uses for `cfg` (created once)."""
     return _worker_renderer(cfg.to_json(), variant, threads)
 
 

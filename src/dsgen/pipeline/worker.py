@@ -28,7 +28,7 @@ from dsgen.storage.shards import ShardWriter, atomic_write
 from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, sample_view
 
 
-class Renderer:
+class TaskRenderer:
     """Renders the views of one RenderConfig; keeps the scene it rendered last loaded."""
 
     def __init__(self, cfg: RenderConfig, variant: str | None = None):
