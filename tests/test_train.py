@@ -418,3 +418,14 @@ def test_train_command_refuses_to_resume_with_another_recipe(datasets, tmp_path)
     r = CliRunner().invoke(app, [*base, "--steps", "2", "--resume", "--optimiser", "sgd"])
     assert r.exit_code == 2 and "was trained with --optimiser adam (now sgd)" in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1 and (out / "config.json").read_bytes() == before
+
+
+def test_training_reads_the_manifest_once(datasets, tmp_path, monkeypatch):
+    from dsgen.storage import manifest
+
+    reads = []
+    read = manifest.read
+    monkeypatch.setattr(manifest, "read", lambda *a, **k: reads.append(a) or read(*a, **k))
+    cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "r"), steps=4, batch_size=2)
+    train(cfg, show_progress=False)
+    assert len(reads) == 1, reads

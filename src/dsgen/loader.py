@@ -85,13 +85,15 @@ class Layout:
         return out
 
 
-def input_statistics(ds: Path, samples: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
+def input_statistics(
+    ds: Path, samples: int = 64, meta: dict | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Per network input channel (C_in,), the mean and standard deviation over surface pixels of
     the first `samples` train samples (in shard order): the conditioning `train` stores in the
     network. Colour channels (L, Ldiff, Rdiff, ...) keep the identity: they are already in the
     output's units, and a few lights seen directly (L ~ 1e5) would set their deviation to ~25
     and hide the image from the network. Constant channels get scale 1."""
-    data = ShardDataset(ds, "train", loop=False, shuffle=0)
+    data = ShardDataset(ds, "train", loop=False, shuffle=0, meta=meta)
     sums, squares, count = 0.0, 0.0, 0
     for n, (_, arrays, ref, _) in enumerate(data.samples()):
         if n >= samples:
@@ -157,11 +159,12 @@ class ShardDataset(IterableDataset):
         shuffle: int = 32,
         crop: int = 0,
         cache_mb: int = 0,
+        meta: dict | None = None,
     ):
         self.ds = Path(ds)
         if split not in SPLITS:
             raise ValueError(f"--split must be train, val or test, got {split!r}")
-        meta = manifest.read(self.ds)
+        meta = meta or manifest.read(self.ds)  # the caller's copy, when it has one
         self.spec = get_effect(meta["effect"])
         self.layout = Layout.of(self.spec)
         self.shards = [s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")]

@@ -82,8 +82,10 @@ class TrainConfig:
     """Autocast of the forward pass: 'auto' (fp16 with loss scaling on CUDA, bf16 on CPUs with
     AVX-512 BF16 / AMX, else fp32), 'fp32', 'bf16' (those CPUs, and GPUs) or 'fp16' (CUDA only)."""
 
-    def resolved(self) -> TrainConfig:
-        meta = manifest.read(Path(self.data))
+    def resolved(self, meta: dict | None = None) -> TrainConfig:
+        """This config with the effect's defaults filled in and every value checked against
+        the data set (`meta`: its manifest, read here when not given)."""
+        meta = meta or manifest.read(Path(self.data))
         spec = get_effect(meta["effect"])
         if self.steps < 1 or self.batch_size < 1:
             raise ValueError(
@@ -305,7 +307,7 @@ def _truncate_rows(path: Path, step: int) -> None:
 
 
 def save_checkpoint(
-    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float = 0.0
+    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float, effect: str
 ) -> None:
     """The run's state after `step` steps and `train_s` seconds of training (over resumes),
     renamed into place complete; weights that are not finite are never saved."""
@@ -321,7 +323,7 @@ def save_checkpoint(
                 "step": step,
                 "train_s": train_s,
                 "config": dataclasses.asdict(cfg),
-                "effect": manifest.read(Path(cfg.data))["effect"],
+                "effect": effect,
             },
             tmp,
         )
@@ -415,7 +417,9 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         except (json.JSONDecodeError, TypeError) as e:
             raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
         cfg = resumed(cfg, old)
-    cfg = cfg.resolved()
+    meta = manifest.read(Path(cfg.data))  # the one read of dataset.json
+    cfg = cfg.resolved(meta)
+    effect = meta["effect"]
     device = pick_device(cfg.device)
     rank, world = distributed(device)
     if device.type == "cuda" and world > 1:
@@ -423,7 +427,7 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
 
     # ---------------- network, optimiser, data: all checked before anything is written -------
     torch.manual_seed(cfg.seed)
-    model, layout = build(cfg)
+    model, layout = build(cfg, effect)
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
     amp = autocast_dtype(cfg.precision, device)
     optimiser = _optimiser(cfg, model.parameters())
@@ -431,12 +435,12 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     resuming = resume and (run / "checkpoint.pt").exists()
     if resuming:
         state = load_checkpoint(run, device)
-        check_effect(state, model_effect(cfg), run)
+        check_effect(state, effect, run)
         _load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step, before_s = state["step"], state.get("train_s", 0.0)
     elif cfg.normalise == "stats":  # a checkpoint holds its own statistics
-        shift, scale = input_statistics(Path(cfg.data))
+        shift, scale = input_statistics(Path(cfg.data), meta=meta)
         model.in_shift.copy_(shift)
         model.in_scale.copy_(scale)
     net = model
@@ -450,6 +454,7 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         cfg.seed + step,
         crop=cfg.crop,
         cache_mb=cfg.cache_mb,
+        meta=meta,
     )
     schedule = None
     if cfg.schedule == "cosine":
@@ -458,7 +463,6 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             optimiser,
             lambda s: 0.5 * (1 + math.cos(math.pi * min(s + done, cfg.steps) / cfg.steps)),
         )
-    meta = manifest.read(Path(cfg.data))
     has_val = any(s["path"].startswith("val/") for s in meta["shards"])
     val_spp, test_spp = meta["spp"]["val"], meta["spp"]["test"]
     if has_val and rank == 0 and val_spp < test_spp:
@@ -468,7 +472,9 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             "(render with --val-spp to validate against cleaner ones)",
             file=sys.stderr,
         )
-    val_ds = ShardDataset(Path(cfg.data), "val", seed=1234, loop=False) if has_val else None
+    val_ds = (
+        ShardDataset(Path(cfg.data), "val", seed=1234, loop=False, meta=meta) if has_val else None
+    )
     if rank:
         val_ds = None
     batches = _batches(train_ds, cfg)
@@ -538,7 +544,7 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
                     }
                 )
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                save_checkpoint(run, model, optimiser, step, cfg, elapsed)
+                save_checkpoint(run, model, optimiser, step, cfg, elapsed, effect)
     if log:
         log.close()
     if world > 1:
