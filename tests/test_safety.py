@@ -571,3 +571,28 @@ def test_an_envmap_that_is_not_2_to_1_gets_a_warning(tmp_path, mi):
     with contextlib.redirect_stderr(err):
         assert load(tmp_path / "square.exr").shape == (8, 8, 3)
     assert "is 8 x 8, not 2:1" in err.getvalue()
+
+
+@pytest.mark.parametrize(
+    "buffer, value, problem",
+    [
+        ("mask", 0.5, "mask holds values other than 0 and 1"),
+        ("Ds", -1.0, "Ds <= 0 on surface pixels"),
+        ("Ns", 2.0, "Ns not unit length"),
+        ("AO", 1.5, "AO out of [0, 1]: [0.000, 1.500]"),
+    ],
+)
+def test_verify_applies_each_buffers_schema_rule(buffer, value, problem):
+    """The validity rules come from the schema table: one wrong value each is reported."""
+    from dsgen.datasets import check_sample
+
+    arrays = {
+        "mask": np.ones((4, 4, 1), np.float32),
+        "Ds": np.full((4, 4, 1), 2.0, np.float32),
+        "Ns": np.tile(np.float32([0, 0, -1]), (4, 4, 1)),
+    }
+    ao = np.zeros((4, 4, 1), np.float32)
+    assert check_sample(arrays, ao, "AO") == []
+    target = ao if buffer == "AO" else arrays[buffer]
+    target[1, 2] = value
+    assert [p for p in check_sample(arrays, ao, "AO") if problem in p] != [], problem

@@ -287,29 +287,32 @@ def iter_samples(ds: Path, meta: dict, problems: list[str] | None = None):
 
 
 def check_sample(arrays: dict[str, np.ndarray], reference: np.ndarray, ref_name: str) -> list[str]:
-    """Value problems of one decoded sample."""
+    """Value problems of one decoded sample: every buffer finite, and what its schema entry's
+    `valid` requires."""
     out = []
-    mask = arrays["mask"][..., 0] > 0 if "mask" in arrays else None
-    for name, a in {**arrays, ref_name: reference}.items():
+    buffers = {**arrays, ref_name: reference}
+    for name, a in buffers.items():
         if not np.all(np.isfinite(a)):
             out.append(f"{name} has {int((~np.isfinite(a)).sum())} NaN/Inf values")
-    if mask is None:
-        return out
-    if not np.isin(arrays["mask"], (0.0, 1.0)).all():
-        out.append("mask holds values other than 0 and 1")
-    if "Ds" in arrays and np.any(arrays["Ds"][mask] <= 0):
-        out.append("Ds <= 0 on surface pixels")
-    for name in ("Ns", "Nw", "Cw"):
-        if name in arrays and mask.any():
-            length = np.linalg.norm(arrays[name][mask], axis=-1)
+    surface = arrays["mask"][..., 0] > 0 if "mask" in arrays else None
+    for name, a in buffers.items():
+        rule = (ATTRIBUTES.get(name) or REFERENCES[name]).valid
+        if rule == "binary" and not np.isin(a, (0.0, 1.0)).all():
+            out.append(f"{name} holds values other than 0 and 1")
+        elif rule == "unit-interval" and (a.min() < 0 or a.max() > 1):
+            out.append(f"{name} out of [0, 1]: [{a.min():.3f}, {a.max():.3f}]")
+        elif rule == "non-negative" and a.min() < 0:
+            out.append(f"{name} negative: min {a.min():.3g}")
+        elif surface is None or not surface.any():
+            continue
+        elif rule == "positive" and np.any(a[surface] <= 0):
+            out.append(f"{name} <= 0 on surface pixels")
+        elif rule == "unit":
+            length = np.linalg.norm(a[surface], axis=-1)
             if np.any(np.abs(length - 1) > 1e-2):
                 out.append(
                     f"{name} not unit length (|{name}| in [{length.min():.3f}, {length.max():.3f}])"
                 )
-    if ref_name == "AO" and (reference.min() < 0 or reference.max() > 1):
-        out.append(f"AO out of [0, 1]: [{reference.min():.3f}, {reference.max():.3f}]")
-    elif reference.min() < 0:
-        out.append(f"reference negative: min {reference.min():.3g}")
     return out
 
 

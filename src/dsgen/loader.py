@@ -25,12 +25,6 @@ from dsgen.storage import manifest
 from dsgen.storage.shards import read_samples
 
 
-def is_colour(name: str) -> bool:
-    """Colour buffers: a mono network sees one of their channels at a time."""
-    b = ATTRIBUTES[name]
-    return b.channels == 3 and b.frame in ("radiance", "material")
-
-
 @dataclass(frozen=True)
 class Layout:
     """How a sample becomes network input and target."""
@@ -50,9 +44,9 @@ class Layout:
     def colour_channels(self) -> list[bool]:
         """Per network input channel: whether it comes from a colour buffer."""
         return [
-            is_colour(n)
+            ATTRIBUTES[n].colour
             for n in self.inputs
-            for _ in range(1 if self.mono and is_colour(n) else ATTRIBUTES[n].channels)
+            for _ in range(1 if self.mono and ATTRIBUTES[n].colour else ATTRIBUTES[n].channels)
         ]
 
     @property
@@ -70,7 +64,7 @@ class Layout:
         out = []
         for c in channels:
             parts = [
-                arrays[n][..., c : c + 1] if c is not None and is_colour(n) else arrays[n]
+                arrays[n][..., c : c + 1] if c is not None and ATTRIBUTES[n].colour else arrays[n]
                 for n in self.inputs
             ]
             y = ref[..., c : c + 1] if c is not None else ref

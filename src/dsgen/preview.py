@@ -9,7 +9,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from dsgen import sample as samples
-from dsgen.schema import REFERENCES, SPLITS
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write, read_samples
 
@@ -29,31 +29,37 @@ def _log_range(lo: float, hi: float):
     return lambda a, m: (np.log(np.maximum(a, lo)) - np.log(lo)) / (np.log(hi) - np.log(lo))
 
 
-# How each kind of buffer becomes a picture; names not listed are shown as they are.
-DISPLAY = {
-    "Ns": lambda a, m: 0.5 + 0.5 * a,
-    "Nw": lambda a, m: 0.5 + 0.5 * a,
-    "Cw": lambda a, m: 0.5 + 0.5 * a,
-    "Ps": _normalise,
-    "Ds": _normalise,
-    "Dfocal": _normalise,
-    "DfocalB": lambda a, m: 0.5 + a / 32,
-    "B": lambda a, m: a / 32,
-    "F": lambda a, m: np.concatenate([a[..., :1] / np.pi, _normalise(a[..., 1:], m)], -1),
-    "Rdiff": lambda a, m: a ** (1 / 2.2),
-    "Rspec": lambda a, m: a ** (1 / 2.2),
-    "Rgloss": _log_range(1.0, 512.0),
-    "Rscatt": _log_range(1e-3, 0.3),
-    "L": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
-    "Ldiff": lambda a, m: (a / (1 + a)) ** (1 / 2.2),
-    "RGB": lambda a, m: (np.maximum(a, 0) / (1 + np.maximum(a, 0))) ** (1 / 2.2),
+def _rule(name: str):
+    """The picture rule called `name` (a buffer's `display` in the schema): (array, mask) -> RGB."""
+    if name.startswith("log:"):
+        lo, hi = (float(x) for x in name.split(":")[1:])
+        return _log_range(lo, hi)
+    return RULES[name]
+
+
+def _tonemap(a: np.ndarray, m: np.ndarray) -> np.ndarray:
+    a = np.maximum(a, 0)
+    return (a / (1 + a)) ** (1 / 2.2)
+
+
+RULES = {
+    "as-is": lambda a, m: a,
+    "unit-vector": lambda a, m: 0.5 + 0.5 * a,
+    "min-max": _normalise,
+    "coc": lambda a, m: 0.5 + a / 32,
+    "coc-radius": lambda a, m: a / 32,
+    "motion": lambda a, m: np.concatenate([a[..., :1] / np.pi, _normalise(a[..., 1:], m)], -1),
+    "gamma": lambda a, m: a ** (1 / 2.2),
+    "tonemap": _tonemap,
 }
+"""How a kind of buffer becomes a picture; each buffer names its kind in the schema."""
 
 
 def to_display(name: str, a: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 picture of buffer `name`, an (H, W, C) array; background dark grey."""
     m = mask[..., 0] > 0
-    rgb = DISPLAY.get(name, lambda x, _: x)(a, m)
+    buffer = ATTRIBUTES.get(name) or REFERENCES.get(name)
+    rgb = _rule(buffer.display if buffer else "as-is")(a, m)
     if rgb.shape[-1] == 2:
         rgb = np.concatenate([rgb, np.zeros_like(rgb[..., :1])], -1)
     rgb = np.clip(np.broadcast_to(rgb, a.shape[:2] + (3,)), 0, 1)

@@ -26,6 +26,19 @@ class Buffer:
     meaning: str
     filled_by: str = "attributes"
     """'attributes' (the attribute pass writes it) or 'effect' (the effects listing it fill it)."""
+    display: str = "as-is"
+    """How a preview shows it (`preview.RULES`): 'unit-vector', 'min-max', 'coc', 'coc-radius',
+    'motion', 'gamma', 'log:LO:HI', 'tonemap' or 'as-is'."""
+    valid: str = "any"
+    """What verify requires of it on surface pixels (`datasets.check_sample`): 'unit' (length
+    1), 'positive', 'binary' (0 or 1, every pixel), 'unit-interval' ([0, 1], every pixel),
+    'non-negative' (every pixel) or 'any'; every buffer must be finite."""
+
+    @property
+    def colour(self) -> bool:
+        """A colour buffer: a mono network sees one of its channels at a time, and input
+        conditioning leaves it in the output's units."""
+        return self.channels == 3 and self.frame in ("radiance", "material")
 
     @property
     def channels(self) -> int:
@@ -42,34 +55,72 @@ class Buffer:
 ATTRIBUTES: dict[str, Buffer] = {
     b.name: b
     for b in (
-        Buffer("Ps", _XYZ, "camera", "camera-space position (OpenCV: x right, y down, z forward)"),
-        Buffer("Ns", _XYZ, "camera", "camera-space unit shading normal, facing the camera"),
-        Buffer("Nw", _XYZ, "world", "world-space unit shading normal, facing the camera"),
-        Buffer("Ds", ("",), "scalar", "camera-space depth Ps.z"),
-        Buffer("Dfocal", ("",), "scalar", "(Ds - F) / Ds, F the focus distance", "effect"),
-        Buffer("B", ("",), "scalar", "CoC radius in pixels of a point at infinity", "effect"),
-        Buffer("DfocalB", ("",), "scalar", "Dfocal * B: signed CoC radius, pixels", "effect"),
-        Buffer("Cw", _XYZ, "world", "world-space unit direction from the surface to the camera"),
-        Buffer("Rdiff", _RGB, "material", "Phong diffuse colour (textured)"),
-        Buffer("Rspec", _RGB, "material", "Phong specular colour"),
-        Buffer("Rgloss", ("",), "material", "Phong glossiness exponent"),
-        Buffer("Rscatt", _RGB, "material", "mean free path per colour channel, metres"),
-        Buffer("L", _RGB, "radiance", "direct light: Phong, point light, hard shadows"),
-        Buffer("Ldiff", _RGB, "radiance", "diffuse-only direct light"),
         Buffer(
-            "F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "effect"
+            "Ps", _XYZ, "camera", "camera-space position (OpenCV: x right, y down, z forward)",
+            display="min-max",
         ),
-        Buffer("mask", ("",), "none", "1 where a surface was hit, 0 on background"),
+        Buffer(
+            "Ns", _XYZ, "camera", "camera-space unit shading normal, facing the camera",
+            display="unit-vector", valid="unit",
+        ),
+        Buffer(
+            "Nw", _XYZ, "world", "world-space unit shading normal, facing the camera",
+            display="unit-vector", valid="unit",
+        ),
+        Buffer(
+            "Ds", ("",), "scalar", "camera-space depth Ps.z", display="min-max", valid="positive"
+        ),
+        Buffer(
+            "Dfocal", ("",), "scalar", "(Ds - F) / Ds, F the focus distance", "effect",
+            display="min-max",
+        ),
+        Buffer(
+            "B", ("",), "scalar", "CoC radius in pixels of a point at infinity", "effect",
+            display="coc-radius",
+        ),
+        Buffer(
+            "DfocalB", ("",), "scalar", "Dfocal * B: signed CoC radius, pixels", "effect",
+            display="coc",
+        ),
+        Buffer(
+            "Cw", _XYZ, "world", "world-space unit direction from the surface to the camera",
+            display="unit-vector", valid="unit",
+        ),
+        Buffer("Rdiff", _RGB, "material", "Phong diffuse colour (textured)", display="gamma"),
+        Buffer("Rspec", _RGB, "material", "Phong specular colour", display="gamma"),
+        Buffer("Rgloss", ("",), "material", "Phong glossiness exponent", display="log:1:512"),
+        Buffer(
+            "Rscatt", _RGB, "material", "mean free path per colour channel, metres",
+            display="log:0.001:0.3",
+        ),
+        Buffer(
+            "L", _RGB, "radiance", "direct light: Phong, point light, hard shadows",
+            display="tonemap",
+        ),
+        Buffer("Ldiff", _RGB, "radiance", "diffuse-only direct light", display="tonemap"),
+        Buffer(
+            "F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "effect",
+            display="motion",
+        ),
+        Buffer(
+            "mask", ("",), "none", "1 where a surface was hit, 0 on background", valid="binary"
+        ),
     )
-}
+}  # fmt: skip
 
 REFERENCES: dict[str, Buffer] = {
     b.name: b
     for b in (
-        Buffer("AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "effect"),
-        Buffer("RGB", _RGB, "radiance", "colour reference image", "effect"),
+        Buffer(
+            "AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "effect",
+            valid="unit-interval",
+        ),
+        Buffer(
+            "RGB", _RGB, "radiance", "colour reference image", "effect", display="tonemap",
+            valid="non-negative",
+        ),
     )
-}
+}  # fmt: skip
 
 
 def get_attribute(name: str) -> Buffer:
