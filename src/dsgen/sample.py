@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dsgen import __version__
 from dsgen.effects.base import EffectSpec
 from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer, get_attribute
 from dsgen.storage import exr
@@ -36,6 +37,43 @@ def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
         if "mask" not in names:
             names.append("mask")
     return [ATTRIBUTES[n] for n in names]
+
+
+def sample_key(scene: str, view: int) -> str:
+    """A rendered sample's key: its scene and view index, `<scene>-<view:06d>`."""
+    return f"{scene}-{view:06d}"
+
+
+def provenance(
+    view: dict,
+    *,
+    split: str,
+    spp: int,
+    seed: int,
+    effect: str,
+    effect_params: dict,
+    effect_view: dict,
+    scene_source: str,
+    buffers: list[Buffer],
+    reference: Buffer,
+    variant: str,
+) -> dict:
+    """A rendered sample's json: the view (`View.to_json`: scene, index, camera, light,
+    materials, seeds), where it comes from and how it was rendered; the one place it is built."""
+    return {
+        **view,
+        "scene_source": scene_source,
+        "split": split,
+        "seed": seed,
+        "effect": effect,
+        "effect_params": effect_params,
+        "effect_view": effect_view,
+        "spp": spp,
+        "attributes": [b.name for b in buffers],
+        "reference": reference.name,
+        "dsgen": __version__,
+        "variant": variant,
+    }
 
 
 @dataclass

@@ -63,6 +63,8 @@ class View:
 
     def to_json(self) -> dict:
         return {
+            "scene": self.scene,
+            "view": self.index,
             "camera": self.camera.to_json(),
             "light": self.light.to_json(),
             "materials": [m.to_json() for m in self.materials],

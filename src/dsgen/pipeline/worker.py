@@ -11,14 +11,14 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from dsgen import __version__, backend
+from dsgen import backend
 from dsgen.effects import get_effect
 from dsgen.effects.base import ViewContext, make_params
 from dsgen.pipeline.plan import RenderConfig, Task, resolve_scenes
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
-from dsgen.sample import Sample, stored_attributes
+from dsgen.sample import Sample, provenance, sample_key, stored_attributes
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
@@ -88,23 +88,20 @@ class TaskRenderer:
         attributes.update(out.attributes)
         t3 = time.perf_counter()
         self.render_seconds += t3 - t0
-        meta = {
-            "scene": task.scene,
-            "scene_source": rs.source.source,
-            "split": task.split,
-            "view": index,
-            "seed": self.cfg.seed,
-            "effect": self.spec.name,
-            "effect_params": self.cfg.params,
-            "effect_view": out.params,
-            "spp": task.spp,
-            "attributes": [b.name for b in self.attrs],
-            "reference": self.ref.name,
-            "dsgen": __version__,
-            "variant": self.variant,
-            **view.to_json(),
-        }
-        key = f"{task.scene}-{index:06d}"
+        meta = provenance(
+            view.to_json(),
+            split=task.split,
+            spp=task.spp,
+            seed=self.cfg.seed,
+            effect=self.spec.name,
+            effect_params=self.cfg.params,
+            effect_view=out.params,
+            scene_source=rs.source.source,
+            buffers=self.attrs,
+            reference=self.ref,
+            variant=self.variant,
+        )
+        key = sample_key(task.scene, index)
         self.timings[key] = {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2}
         return Sample(key, attributes, out.reference, meta)
 
@@ -125,7 +122,7 @@ class TaskRenderer:
                 on_view()
             if pending is not None:
                 pending.result()
-        keys = [f"{task.scene}-{i:06d}" for i in range(task.start, task.start + task.count)]
+        keys = [sample_key(task.scene, i) for i in range(task.start, task.start + task.count)]
         atomic_write(
             timing_path(out, task.shard),
             json.dumps({k: self.timings.pop(k) for k in keys if k in self.timings}, indent=1),
