@@ -56,20 +56,15 @@ def f_px(camera) -> float:
     return float(camera.K[0, 0])
 
 
-def render_through_lens(
-    ctx: ViewContext,
-    params: DoFParams,
-    ambient: float = 0.0,
-    ao_radius: float = 1.0,
-    ao_weighting: str = "cosine",
-) -> EffectOutput:
-    """The direct-lit Phong image (plus `ambient * Rdiff * AO`, multi) through the view's lens."""
+def render_through_lens(ctx: ViewContext, params: DoFParams, extra=None) -> EffectOutput:
+    """The direct-lit Phong image (plus an effect's `extra` term at the hit, `shading.shade`)
+    through the view's lens."""
     from dsgen.render.film import ThinLens, estimate
     from dsgen.render.shading import shade
 
     F, B = sample_lens(params, ctx)
     R = B * F / f_px(ctx.view.camera)
-    radiance = shade(ctx.rs, ctx.table, ctx.view.light, ambient, ao_radius, ao_weighting)
+    radiance = shade(ctx.rs, ctx.table, ctx.view.light, extra)
     image = estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed, ThinLens(R, F))
     buffers = lens_buffers(ctx.attributes["Ds"], ctx.attributes["mask"], F, B)
     lens = {"focus_distance": F, "aperture_radius": R, "coc_px_at_infinity": B}

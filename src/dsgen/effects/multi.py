@@ -34,12 +34,27 @@ class MultiParams:
             raise ValueError(f"ambient must be >= 0, got {self.ambient.lo}")
 
 
+def ambient_occlusion(ambient: float, params: MultiParams, scene):
+    """The multi term added at the first hit: ambient * Rdiff * (one-sample AO)."""
+    from dsgen.render import jit
+    from dsgen.render.integrators.ao import occlusion
+
+    cosine = params.weighting == "cosine"
+
+    def term(si, n, mat, sampler, hit):
+        visible = occlusion(scene, si, n, sampler, params.radius, cosine, hit)
+        return jit.scalar(ambient) * mat.rdiff * visible
+
+    return term
+
+
 def make_renderer(params: MultiParams):
     lens = DoFParams(params.coc, params.focus)
 
     def render(ctx: ViewContext):
         ambient = params.ambient.sample(ctx.rng)
-        out = render_through_lens(ctx, lens, ambient, params.radius, params.weighting)
+        term = ambient_occlusion(ambient, params, ctx.rs.mi_scene) if ambient > 0 else None
+        out = render_through_lens(ctx, lens, term)
         out.params["ambient"] = ambient
         return out
 

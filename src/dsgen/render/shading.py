@@ -6,14 +6,18 @@ L = f I max(0, N . wi) / d^2 V. Ldiff keeps the diffuse term only.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import drjit as dr
 import mitsuba as mi
 
 from dsgen.render import jit
 from dsgen.render.geometry import RenderScene
-from dsgen.render.integrators.ao import occlusion
 from dsgen.render.materials import Hit, MaterialTable
 from dsgen.scene.model import PointLight
+
+Extra = Callable[[mi.SurfaceInteraction3f, mi.Vector3f, Hit, mi.Sampler, mi.Bool], mi.Color3f]
+"""A term an effect adds to the direct light at the first hit: (si, n, material, sampler, hit)."""
 
 
 def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
@@ -54,16 +58,9 @@ def direct_light(
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
 
 
-def shade(
-    rs: RenderScene,
-    table: MaterialTable,
-    light: PointLight,
-    ambient: float = 0.0,
-    ao_radius: float = 1.0,
-    ao_weighting: str = "cosine",
-):
-    """Radiance function for `film.estimate`: direct light L at the first hit, plus
-    `ambient * Rdiff * AO` when `ambient` > 0 (the multi effect); 0 where rays miss."""
+def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra | None = None):
+    """Radiance function for `film.estimate`: direct light L at the first hit, plus what `extra`
+    adds there (an effect's own term); 0 where rays miss."""
     position, intensity = jit.point(light.position), jit.color(light.intensity)
 
     def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
@@ -73,9 +70,8 @@ def shade(
         n = facing(si.sh_frame.n, wo)
         mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
         L, _ = direct_light(rs.mi_scene, si, n, wo, mat, position, intensity, hit)
-        if ambient > 0:
-            visible = occlusion(rs.mi_scene, si, n, sampler, ao_radius, ao_weighting, hit)
-            L += jit.scalar(ambient) * mat.rdiff * visible
+        if extra is not None:
+            L += extra(si, n, mat, sampler, hit)
         return dr.select(hit, L, 0.0)
 
     return radiance

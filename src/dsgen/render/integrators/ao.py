@@ -27,13 +27,13 @@ def occlusion(
     n: mi.Vector3f,
     sampler: mi.Sampler,
     radius: float,
-    weighting: str,
+    cosine: bool,
     active: mi.Bool,
 ) -> mi.Float:
     """One-sample AO estimate at hits `si`: 1 if a ray in the hemisphere of the (camera-facing)
-    normal n escapes `radius`, else 0."""
+    normal n escapes `radius`, else 0; directions cosine-weighted or uniform."""
     u = sampler.next_2d(active)
-    if weighting == "cosine":
+    if cosine:
         local = mi.warp.square_to_cosine_hemisphere(u)
     else:
         local = mi.warp.square_to_uniform_hemisphere(u)
@@ -58,7 +58,7 @@ class AOIntegrator(mi.SamplingIntegrator):
         si = scene.ray_intersect(mi.Ray3f(ray), mi.RayFlags.All, True, active)  # coherent
         hit = active & si.is_valid()
         n = dr.select(dr.dot(si.sh_frame.n, ray.d) > 0, -si.sh_frame.n, si.sh_frame.n)
-        visible = occlusion(scene, si, n, sampler, self.radius, self.weighting, hit)
+        visible = occlusion(scene, si, n, sampler, self.radius, self.weighting == "cosine", hit)
         return mi.Color3f(dr.select(hit, visible, 1.0)), True, []
 
     def to_string(self):
