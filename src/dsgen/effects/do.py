@@ -30,19 +30,17 @@ def make_renderer(params: DOParams):
     import mitsuba as mi
 
     from dsgen.render import jit
-    from dsgen.render.environment import Environment, load
+    from dsgen.render.environment import Environment
     from dsgen.render.film import estimate
-    from dsgen.render.shading import facing
+    from dsgen.render.shading import mis_weight, primary_hit
 
-    env = Environment(load(envmaps.resolve(params.envmap)))
+    env = Environment.from_name(params.envmap)
 
     def render(ctx: ViewContext) -> EffectOutput:
         scene = ctx.rs.mi_scene
 
         def radiance(ray, sampler):
-            si = scene.ray_intersect(ray, mi.RayFlags.All, True)
-            hit = si.is_valid()
-            n = facing(si.sh_frame.n, -ray.d)
+            si, hit, n = primary_hit(scene, ray)
 
             def seen(d, pdf_own, pdf_other, active):
                 """Le(d) cos / pi / pdf_own, power-heuristic weighted, if d escapes `radius`."""
@@ -51,7 +49,7 @@ def make_renderer(params: DOParams):
                 ray_d = si.spawn_ray(d)
                 ray_d.maxt = jit.scalar(params.radius)
                 free = active & ~scene.ray_test(ray_d, active)
-                w = dr.square(pdf_own) / (dr.square(pdf_own) + dr.square(pdf_other))
+                w = mis_weight(pdf_own, pdf_other)
                 return dr.select(free, env.eval(d) * cos * dr.inv_pi * w / pdf_own, 0.0)
 
             # Two strategies, combined: cosine-distributed rays (AO's) and rays towards bright

@@ -29,16 +29,14 @@ def make_renderer(params: GIParams):
 
     from dsgen.render import jit
     from dsgen.render.film import estimate
-    from dsgen.render.shading import direct_light, facing
+    from dsgen.render.shading import direct_light, facing, primary_hit
 
     def render(ctx: ViewContext) -> EffectOutput:
         scene, table, light = ctx.rs.mi_scene, ctx.table, ctx.view.light
         position, intensity = jit.point(light.position), jit.color(light.intensity)
 
         def radiance(ray, sampler):
-            si = scene.ray_intersect(ray, mi.RayFlags.All, True)
-            hit = si.is_valid()
-            n = facing(si.sh_frame.n, -ray.d)
+            si, hit, n = primary_hit(scene, ray)
             d = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
             bounce = si.spawn_ray(d)
             bounce.maxt = jit.scalar(params.radius)

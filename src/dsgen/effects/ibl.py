@@ -26,21 +26,18 @@ class IBLParams:
 def ibl_radiance(rs, table, env):
     """Radiance function for `film.estimate`: MIS estimate of the unshadowed Phong IBL."""
     import drjit as dr
-    import mitsuba as mi
 
-    from dsgen.render.shading import facing, phong, phong_pdf, phong_sample
+    from dsgen.render.shading import mis_weight, phong, phong_pdf, phong_sample, primary_hit
 
     def radiance(ray, sampler):
-        si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
-        hit = si.is_valid()
+        si, hit, n = primary_hit(rs.mi_scene, ray)
         wo = -ray.d
-        n = facing(si.sh_frame.n, wo)
         mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
 
         def weighted(wi, pdf_own, pdf_other):
             cos = dr.dot(n, wi)
             f, _ = phong(mat, n, wi, wo)
-            w = dr.square(pdf_own) / (dr.square(pdf_own) + dr.square(pdf_other))
+            w = mis_weight(pdf_own, pdf_other)
             ok = hit & (cos > 0) & (pdf_own > 0)
             return dr.select(ok, env.eval(wi) * f * cos * w / pdf_own, 0.0)
 
@@ -55,10 +52,10 @@ def ibl_radiance(rs, table, env):
 
 
 def make_renderer(params: IBLParams):
-    from dsgen.render.environment import Environment, load
+    from dsgen.render.environment import Environment
     from dsgen.render.film import estimate
 
-    env = Environment(load(envmaps.resolve(params.envmap)))
+    env = Environment.from_name(params.envmap)
 
     def render(ctx: ViewContext) -> EffectOutput:
         radiance = ibl_radiance(ctx.rs, ctx.table, env)

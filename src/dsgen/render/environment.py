@@ -48,6 +48,13 @@ def load(path: Path) -> np.ndarray:
 class Environment:
     """Radiance arriving from infinitely far away, by world direction."""
 
+    @staticmethod
+    def from_name(name: str) -> Environment:
+        """A built-in map (`sky`, `studio`) or an .exr / .hdr path, read and checked."""
+        from dsgen.scene import envmaps
+
+        return Environment(load(envmaps.resolve(name)))
+
     def __init__(self, image: np.ndarray):
         self.height, self.width = image.shape[:2]
         self.data = mi.Float(np.ascontiguousarray(image, np.float32).ravel())

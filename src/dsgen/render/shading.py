@@ -25,6 +25,19 @@ def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
     return dr.select(dr.dot(n, wo) < 0, -n, n)
 
 
+def primary_hit(scene: mi.Scene, ray: mi.Ray3f):
+    """(si, hit, n) of camera rays: the coherent first intersection, whether there is one, and
+    its shading normal facing the camera."""
+    si = scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent: ~5x faster here
+    return si, si.is_valid(), facing(si.sh_frame.n, -ray.d)
+
+
+def mis_weight(pdf_own: mi.Float, pdf_other: mi.Float) -> mi.Float:
+    """The power heuristic (beta 2) of a sample drawn with density `pdf_own` against a second
+    strategy of density `pdf_other`."""
+    return dr.square(pdf_own) / (dr.square(pdf_own) + dr.square(pdf_other))
+
+
 def phong(
     hit: Hit, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f
 ) -> tuple[mi.Color3f, mi.Color3f]:
@@ -64,10 +77,8 @@ def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra
     position, intensity = jit.point(light.position), jit.color(light.intensity)
 
     def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
-        si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
-        hit = si.is_valid()
+        si, hit, n = primary_hit(rs.mi_scene, ray)
         wo = -ray.d
-        n = facing(si.sh_frame.n, wo)
         mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
         L, _ = direct_light(rs.mi_scene, si, n, wo, mat, position, intensity, hit)
         if extra is not None:
