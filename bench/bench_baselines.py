@@ -16,7 +16,7 @@ from dsgen import backend, timing
 from dsgen.baselines import Frame, for_effect
 from dsgen.effects import EFFECTS
 from dsgen.evaluate import device_name
-from dsgen.loader import Layout, ShardDataset
+from dsgen.loader import ShardDataset
 from dsgen.model import DeepShader
 from dsgen.pipeline.plan import RenderConfig
 from dsgen.storage import manifest
@@ -46,7 +46,7 @@ def main() -> None:
                 effect=effect, scenes=(SCENE,), test_views=1, res=256, test_spp=16, shard_size=1
             )
             render_dataset(cfg, Path(tmp) / effect, show_progress=False)
-            io = Layout.of(spec)
+            io = spec.layout
             net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
             for device in devices:
                 frame = frame_of(Path(tmp) / effect, device)

@@ -15,7 +15,7 @@ from bench_ao import SCENE, header
 
 from dsgen import backend
 from dsgen.effects import EFFECTS
-from dsgen.loader import Layout, ShardDataset
+from dsgen.loader import ShardDataset
 from dsgen.losses import dssim
 from dsgen.model import DeepShader, parameter_count
 from dsgen.pipeline.plan import RenderConfig
@@ -136,7 +136,7 @@ def main() -> None:
 
     print("\n## 4. networks at 768x512, channels-last (one pass per reference channel)")
     for name, spec in EFFECTS.items():
-        io = Layout.of(spec)
+        io = spec.layout
         net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
         ms = network_ms(net, io.in_channels, io.per_frame, torch.device("cpu"))
         print(f"{name:<6} {parameter_count(net):>8,} parameters  x{io.per_frame}  {ms:8.1f} ms")

@@ -11,7 +11,6 @@ import torch
 from skimage.metrics import structural_similarity
 
 from dsgen.effects import EFFECTS
-from dsgen.loader import Layout
 from dsgen.losses import LOSSES, dssim, get_loss, ssim
 from dsgen.model import DeepShader, parameter_count
 
@@ -29,7 +28,7 @@ TABLE_1 = {
 @pytest.mark.parametrize("name", list(TABLE_1))
 def test_parameter_counts_match_table_1(name):
     spec = EFFECTS[name]
-    io = Layout.of(spec)
+    io = spec.layout
     count = parameter_count(
         DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
     )
@@ -76,7 +75,7 @@ def test_he_init_keeps_each_steps_second_moment_and_the_coarse_levels_alive():
 
 
 def test_a_frame_is_one_pass_per_reference_channel_of_a_mono_network():
-    per_frame = {name: Layout.of(spec).per_frame for name, spec in EFFECTS.items()}
+    per_frame = {name: spec.layout.per_frame for name, spec in EFFECTS.items()}
     assert per_frame["ao"] == 1 and per_frame["gi"] == per_frame["dof"] == 3
     assert per_frame["do"] == per_frame["multi"] == per_frame["ibl"] == 1
 

@@ -243,9 +243,14 @@ def test_only_temporaries_of_writers_that_are_gone_are_removed(tmp_path):
     dead = tmp_path / f"train/b.tar.0123456789ab.{gone.stdout.strip()}@{socket.gethostname()}.tmp"
     remote = tmp_path / "train/c.tar.0123456789ab.1@another-host.example.tmp"
     legacy = tmp_path / "train/d.tar.0123456789ab.tmp"
-    for p in (mine, dead, remote, legacy):
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])  # exits, not reaped yet
+    time.sleep(1.0)
+    unreaped = tmp_path / f"train/e.tar.0123456789ab.{zombie.pid}@{socket.gethostname()}.tmp"
+    for p in (mine, dead, remote, legacy, unreaped):
         p.write_bytes(b"partial")
     assert not is_stale(mine) and is_stale(dead) and not is_stale(remote) and is_stale(legacy)
+    assert is_stale(unreaped)  # a killed writer whose parent has not reaped it is gone
+    zombie.wait()
     assert remove_stale(tmp_path) == sorted([mine, remote])
     assert sorted(p.name for p in (tmp_path / "train").iterdir()) == sorted(
         [mine.name, remote.name]

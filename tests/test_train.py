@@ -11,7 +11,7 @@ import torch
 
 from dsgen import augment
 from dsgen.effects import EFFECTS
-from dsgen.loader import Layout, ShardDataset
+from dsgen.loader import ShardDataset, examples
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 from dsgen.train import TrainConfig, load_model, train
@@ -102,7 +102,7 @@ def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect)
     from dsgen.datasets import augment_dataset
 
     augment_dataset(datasets[effect], tmp_path / "six", show_progress=False)
-    layout = Layout.of(EFFECTS[effect])
+    layout = EFFECTS[effect].layout
     base = {k: decode(m) for k, m in read_samples(datasets[effect] / "train/tr-000000.tar")}
     baked = {k: decode(m) for k, m in read_samples(tmp_path / "six/train/tr-000000.tar")}
     for key, (arrays, ref, meta) in base.items():
@@ -112,7 +112,7 @@ def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect)
                 ref_t = both.pop("RGB")
                 b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
                 for (x1, y1), (x2, y2) in zip(
-                    layout.examples(both, ref_t), layout.examples(b_arrays, b_ref), strict=True
+                    examples(layout, both, ref_t), examples(layout, b_arrays, b_ref), strict=True
                 ):
                     assert torch.equal(x1, x2) and torch.equal(y1, y2)
 
@@ -171,9 +171,9 @@ def test_colour_inputs_are_not_conditioned(datasets):
     range, the geometric channels get their own mean and deviation."""
     from dsgen.loader import input_statistics
 
-    layout = Layout.of(EFFECTS["dof"])
+    layout = EFFECTS["dof"].layout
     assert layout.colour_channels() == [False, False, True]
-    assert Layout.of(EFFECTS["ao"]).colour_channels() == [False] * 6
+    assert EFFECTS["ao"].layout.colour_channels() == [False] * 6
     shift, scale = input_statistics(datasets["dof"])
     assert float(shift[2]) == 0.0 and float(scale[2]) == 1.0
     assert float(shift[1]) > 0 and float(scale[1]) != 1.0  # Ds: depth in front of the camera
@@ -192,7 +192,7 @@ def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, t
     xs = [
         x[:, torch.from_numpy(a["mask"][..., 0] > 0)]
         for _, a, r, _ in data.samples()
-        for x, _ in data.layout.examples(a, r)
+        for x, _ in examples(data.layout, a, r)
     ]
     pixels = torch.cat(xs, 1).double()
     torch.testing.assert_close(shift, pixels.mean(1).float(), rtol=1e-5, atol=1e-6)

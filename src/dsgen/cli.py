@@ -585,11 +585,10 @@ def effects():
 
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import params_to_json
-    from dsgen.loader import Layout
     from dsgen.model import DeepShader, parameter_count
 
     for spec in EFFECTS.values():
-        io = Layout.of(spec)
+        io = spec.layout
         net = DeepShader(io.in_channels, io.out_channels, spec.u0, spec.levels, spec.kernel)
         typer.echo(
             f"{spec.name:<6} {spec.description}; network {parameter_count(net):,} parameters"

@@ -17,8 +17,8 @@ import torch
 from dsgen import timing
 from dsgen.baselines import BaselineSpec, Frame, get_baseline
 from dsgen.effects import get_effect
-from dsgen.effects.base import make_params
-from dsgen.loader import Layout, ShardDataset
+from dsgen.effects.base import Layout, make_params
+from dsgen.loader import ShardDataset, examples
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet, save_png
 from dsgen.schema import ATTRIBUTES, REFERENCES
@@ -34,7 +34,7 @@ def predict(model, layout: Layout, arrays: dict[str, np.ndarray], ref: np.ndarra
     """The network's (H, W, C) image for one sample (mono: run once per colour channel)."""
     device = next(model.parameters()).device
     with torch.no_grad():
-        outs = [model(x[None].to(device))[0] for x, _ in layout.examples(arrays, ref)]
+        outs = [model(x[None].to(device))[0] for x, _ in examples(layout, arrays, ref)]
     return torch.cat(outs, 0).permute(1, 2, 0).cpu().numpy()
 
 
@@ -254,7 +254,7 @@ def check_data(layout: Layout, ds: Path, run: Path) -> None:
     """Refuse a data set whose effect or stored buffers differ from what the run's network
     reads, naming what is missing."""
     meta = manifest.read(ds)
-    if Layout.of(get_effect(meta["effect"])) != layout:
+    if get_effect(meta["effect"]).layout != layout:
         raise ValueError(
             f"'{run}' holds a network for {', '.join(layout.inputs)} -> {layout.reference}; "
             f"'{ds}' is a {meta['effect']} data set"

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,64 +18,32 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from dsgen import augment
 from dsgen.effects import EffectSpec, get_effect
+from dsgen.effects.base import Layout
 from dsgen.sample import decode
-from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
+from dsgen.schema import ATTRIBUTES, SPLITS
 from dsgen.storage import manifest
 from dsgen.storage.shards import read_samples
 
 
-@dataclass(frozen=True)
-class Layout:
-    """How a sample becomes network input and target."""
-
-    inputs: tuple[str, ...]
-    reference: str
-    mono: bool
-
-    @property
-    def in_channels(self) -> int:
-        return len(self.colour_channels())
-
-    @property
-    def out_channels(self) -> int:
-        return 1 if self.mono else REFERENCES[self.reference].channels
-
-    def colour_channels(self) -> list[bool]:
-        """Per network input channel: whether it comes from a colour buffer."""
-        return [
-            ATTRIBUTES[n].colour
-            for n in self.inputs
-            for _ in range(1 if self.mono and ATTRIBUTES[n].colour else ATTRIBUTES[n].channels)
+def examples(layout: Layout, arrays: dict[str, np.ndarray], ref: np.ndarray):
+    """[(x (C_in, H, W), y (C_out, H, W))] float32 tensors of one sample under `layout`."""
+    channels = range(ref.shape[-1]) if layout.mono else [None]
+    out = []
+    for c in channels:
+        parts = [
+            arrays[n][..., c : c + 1] if c is not None and ATTRIBUTES[n].colour else arrays[n]
+            for n in layout.inputs
         ]
-
-    @property
-    def per_frame(self) -> int:
-        """Network passes per frame: a mono network runs once per reference channel (AO: 1)."""
-        return REFERENCES[self.reference].channels if self.mono else 1
-
-    @staticmethod
-    def of(spec: EffectSpec) -> Layout:
-        return Layout(spec.inputs, spec.reference, spec.mono)
-
-    def examples(self, arrays: dict[str, np.ndarray], ref: np.ndarray):
-        """[(x (C_in, H, W), y (C_out, H, W))] float32 tensors of one sample."""
-        channels = range(ref.shape[-1]) if self.mono else [None]
-        out = []
-        for c in channels:
-            parts = [
-                arrays[n][..., c : c + 1] if c is not None and ATTRIBUTES[n].colour else arrays[n]
-                for n in self.inputs
-            ]
-            y = ref[..., c : c + 1] if c is not None else ref
-            x = np.concatenate(parts, -1)
-            # copies: the tensors never share memory with (possibly cached, read-only) buffers
-            out.append(
-                (
-                    torch.from_numpy(np.array(x.transpose(2, 0, 1), order="C")),
-                    torch.from_numpy(np.array(y.transpose(2, 0, 1), order="C")),
-                )
+        y = ref[..., c : c + 1] if c is not None else ref
+        x = np.concatenate(parts, -1)
+        # copies: the tensors never share memory with (possibly cached, read-only) buffers
+        out.append(
+            (
+                torch.from_numpy(np.array(x.transpose(2, 0, 1), order="C")),
+                torch.from_numpy(np.array(y.transpose(2, 0, 1), order="C")),
             )
-        return out
+        )
+    return out
 
 
 def input_statistics(
@@ -93,7 +60,7 @@ def input_statistics(
         if n >= samples:
             break
         surface = torch.from_numpy(arrays["mask"][..., 0] > 0)
-        for x, _ in data.layout.examples(arrays, ref):
+        for x, _ in examples(data.layout, arrays, ref):
             x = x[:, surface].double()  # (C_in, surface pixels)
             sums, squares, count = sums + x.sum(1), squares + (x * x).sum(1), count + x.shape[1]
     if not count:
@@ -160,7 +127,7 @@ class ShardDataset(IterableDataset):
             raise ValueError(f"--split must be train, val or test, got {split!r}")
         meta = meta or manifest.read(self.ds)  # the caller's copy, when it has one
         self.spec = get_effect(meta["effect"])
-        self.layout = Layout.of(self.spec)
+        self.layout = self.spec.layout
         self.shards = [s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")]
         if not self.shards:
             raise ValueError(f"'{ds}' has no {split} samples")
@@ -227,7 +194,7 @@ class ShardDataset(IterableDataset):
                     )
                     ref = both.pop(self.layout.reference)
                     arrays = both
-                for example in self.layout.examples(arrays, ref):
+                for example in examples(self.layout, arrays, ref):
                     buffer.append(example)
                     if len(buffer) >= max(1, self.shuffle):
                         yield buffer.pop(rng.integers(len(buffer)))

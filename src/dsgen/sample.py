@@ -8,35 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsgen import __version__
-from dsgen.effects.base import EffectSpec
-from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer, get_attribute
+from dsgen.schema import REFERENCES, Buffer, get_attribute
 from dsgen.storage import exr
 from dsgen.storage.shards import DamagedShard
-
-
-def stored_attributes(spec: EffectSpec, which: str) -> list[Buffer]:
-    """Buffers a data set stores: 'inputs' (Table 1 + mask), 'all', or a comma-separated list."""
-    if which == "inputs":
-        names = [*spec.inputs, "mask"]
-    elif which == "all":
-        names = [
-            b.name
-            for b in ATTRIBUTES.values()
-            if b.filled_by == "attributes" or b.name in spec.fills
-        ]
-    else:
-        names = [n.strip() for n in which.split(",") if n.strip()]
-        if not names:
-            raise ValueError(
-                f"--attributes {which!r} names no buffer; expected inputs, all or a list"
-            )
-        for n in names:
-            b = get_attribute(n)
-            if b.filled_by != "attributes" and n not in spec.fills:
-                raise ValueError(f"attribute {n!r} is not filled by effect {spec.name!r}")
-        if "mask" not in names:
-            names.append("mask")
-    return [ATTRIBUTES[n] for n in names]
 
 
 def sample_key(scene: str, view: int) -> str:

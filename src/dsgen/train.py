@@ -20,7 +20,8 @@ import torch
 from torch.utils.data import DataLoader
 
 from dsgen.effects import get_effect
-from dsgen.loader import Layout, ShardDataset, input_statistics
+from dsgen.effects.base import Layout
+from dsgen.loader import ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, check_shape, parameter_count
 from dsgen.storage import manifest
@@ -230,7 +231,7 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
 def build(cfg: TrainConfig, effect: str | None = None) -> tuple[DeepShader, Layout]:
     """The network for a resolved config and its effect (default: the data set's)."""
     spec = get_effect(effect or model_effect(cfg))
-    layout = Layout.of(spec)
+    layout = spec.layout
     model = DeepShader(
         layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
     )

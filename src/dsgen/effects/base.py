@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer, get_attribute
+
 
 @dataclass(frozen=True)
 class Range:
@@ -76,6 +78,36 @@ EffectRenderer = Callable[[ViewContext], EffectOutput]
 
 
 @dataclass(frozen=True)
+class Layout:
+    """How a sample of an effect becomes network input and target."""
+
+    inputs: tuple[str, ...]
+    reference: str
+    mono: bool
+
+    @property
+    def in_channels(self) -> int:
+        return len(self.colour_channels())
+
+    @property
+    def out_channels(self) -> int:
+        return 1 if self.mono else REFERENCES[self.reference].channels
+
+    def colour_channels(self) -> list[bool]:
+        """Per network input channel: whether it comes from a colour buffer."""
+        return [
+            ATTRIBUTES[n].colour
+            for n in self.inputs
+            for _ in range(1 if self.mono and ATTRIBUTES[n].colour else ATTRIBUTES[n].channels)
+        ]
+
+    @property
+    def per_frame(self) -> int:
+        """Network passes per frame: a mono network runs once per reference channel (AO: 1)."""
+        return REFERENCES[self.reference].channels if self.mono else 1
+
+
+@dataclass(frozen=True)
 class EffectSpec:
     """One screen-space effect: inputs, reference, network shape (paper Table 1) and defaults."""
 
@@ -107,6 +139,36 @@ class EffectSpec:
     """True for effects whose reference bakes a fixed environment map (flips are refused)."""
     fills: tuple[str, ...] = ()
     """Schema buffers that this effect, not the attribute pass, fills."""
+
+    @property
+    def layout(self) -> Layout:
+        """What the effect's network reads and writes."""
+        return Layout(self.inputs, self.reference, self.mono)
+
+    def stored(self, which: str) -> list[Buffer]:
+        """Buffers a data set of this effect stores: 'inputs' (Table 1 + mask), 'all', or a
+        comma-separated list (the mask always)."""
+        if which == "inputs":
+            names = [*self.inputs, "mask"]
+        elif which == "all":
+            names = [
+                b.name
+                for b in ATTRIBUTES.values()
+                if b.filled_by == "attributes" or b.name in self.fills
+            ]
+        else:
+            names = [n.strip() for n in which.split(",") if n.strip()]
+            if not names:
+                raise ValueError(
+                    f"--attributes {which!r} names no buffer; expected inputs, all or a list"
+                )
+            for n in names:
+                b = get_attribute(n)
+                if b.filled_by != "attributes" and n not in self.fills:
+                    raise ValueError(f"attribute {n!r} is not filled by effect {self.name!r}")
+            if "mask" not in names:
+                names.append("mask")
+        return [ATTRIBUTES[n] for n in names]
 
 
 def make_params(spec: EffectSpec, values: dict) -> Any:

@@ -19,6 +19,9 @@ import numpy as np
 
 from dsgen.effects.base import EffectOutput, EffectSpec, Range, ViewContext
 
+LENS_BUFFERS = ("Dfocal", "B", "DfocalB")
+"""The buffers the thin lens fills (dof, and multi through it)."""
+
 
 @dataclass(frozen=True)
 class DoFParams:
@@ -84,5 +87,5 @@ SPEC = EffectSpec(
     params=DoFParams,
     make_renderer=make_renderer,
     texture_prob=1.0,
-    fills=("Dfocal", "B", "DfocalB"),
+    fills=LENS_BUFFERS,
 )

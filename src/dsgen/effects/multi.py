@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from dsgen.effects.ao import AOParams
 from dsgen.effects.base import EffectSpec, Range, ViewContext
-from dsgen.effects.dof import DoFParams, render_through_lens
+from dsgen.effects.dof import LENS_BUFFERS, DoFParams, render_through_lens
 
 
 @dataclass(frozen=True)
@@ -70,5 +70,5 @@ SPEC = EffectSpec(
     params=MultiParams,
     make_renderer=make_renderer,
     texture_prob=1.0,
-    fills=("Dfocal", "B", "DfocalB"),
+    fills=LENS_BUFFERS,
 )

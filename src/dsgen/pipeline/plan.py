@@ -84,9 +84,8 @@ class RenderConfig:
             raise ValueError(f"--fov must be in (0, 180) degrees, got {self.fov}")
         if self.texture_prob is not None and not 0 <= self.texture_prob <= 1:
             raise ValueError(f"--texture-prob must be in [0, 1], got {self.texture_prob}")
-        from dsgen.sample import stored_attributes
 
-        stored_attributes(spec, self.attributes)
+        spec.stored(self.attributes)
         for d in self.texture_dirs:
             if not Path(d).is_dir():
                 raise ValueError(f"--textures '{d}' is not a folder")

@@ -145,7 +145,6 @@ def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> 
 
     from dsgen import __version__, backend
     from dsgen.effects import get_effect
-    from dsgen.sample import stored_attributes
     from dsgen.schema import REFERENCES
 
     out = Path(out)
@@ -164,7 +163,7 @@ def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> 
     return manifest.write(
         out,
         config=cfg.to_json(),
-        attributes=stored_attributes(spec, cfg.attributes),
+        attributes=spec.stored(cfg.attributes),
         reference=REFERENCES[spec.reference],
         scenes=splits,
         shards={t.shard: t.count for t in plan(cfg, recipes)},

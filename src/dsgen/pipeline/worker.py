@@ -18,7 +18,7 @@ from dsgen.pipeline.plan import RenderConfig, Task, resolve_scenes
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
-from dsgen.sample import Sample, provenance, sample_key, stored_attributes
+from dsgen.sample import Sample, provenance, sample_key
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
@@ -47,7 +47,7 @@ class TaskRenderer:
             textures=len(pool),
         )
         self.recipes = {r.name: r for r in resolve_scenes(cfg.scenes)}
-        self.attrs = stored_attributes(self.spec, cfg.attributes)
+        self.attrs = self.spec.stored(cfg.attributes)
         self.ref = REFERENCES[self.spec.reference]
         self.timings: dict[str, dict] = {}
         """Seconds per phase of each view rendered, by key (kept out of the shards, whose bytes

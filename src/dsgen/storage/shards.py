@@ -35,13 +35,19 @@ def owned_tmp(path: Path) -> Path:
 
 
 def _alive(pid: int) -> bool:
+    """Whether process `pid` runs: it exists and is not a zombie (a killed writer whose parent
+    has not reaped it yet, common in containers, is gone)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # someone else's process: alive
         return True
-    return True
+    status = Path(f"/proc/{pid}/status")
+    try:
+        return "\nState:\tZ" not in status.read_text()
+    except OSError:  # no /proc (not Linux), or it ended just now
+        return status.parent.exists() or not Path("/proc").is_dir()
 
 
 def is_stale(tmp: Path) -> bool:
