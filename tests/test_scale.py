@@ -150,13 +150,14 @@ def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_pat
         os.kill(int(workers[-1]), signal.SIGKILL)
     driver.wait(timeout=120)
     if victim == "worker":
-        assert driver.returncode != 0  # a dead worker stops the render with an error
+        assert driver.returncode != 0, driver.returncode  # a dead worker stops the render
     subprocess.run(["pkill", "-9", "-g", str(driver.pid)], capture_output=True)
     present = len(list(out.rglob("*.tar")))
     assert present < SLOW["views"], present  # interrupted for real
     subprocess.run(cmd, check=True, capture_output=True)
     assert shard_bytes(out) == shard_bytes(slow_sequential)
-    assert not list(out.rglob("*.tmp"))
+    leftover = sorted(p.name for p in out.rglob("*.tmp"))
+    assert not leftover, leftover
 
 
 def test_ddp_training_on_two_cpu_processes(recipe, tmp_path, mi):
