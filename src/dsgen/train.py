@@ -401,11 +401,9 @@ def distributed(device: torch.device) -> tuple[int, int]:
     return (torch.distributed.get_rank(), world) if world > 1 else (0, 1)
 
 
-def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) -> dict:
-    """Run (or continue) training; the last metrics. Under torchrun every rank trains on its
-    share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
+def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, dict]:
+    """The resolved config of a run (its saved recipe when resuming) and the data set's
+    manifest, read once; every check before anything is written."""
     run = Path(cfg.out)
     if run.exists() and not run.is_dir():
         raise ValueError(f"--out '{run}' is a file; expected a folder")
@@ -419,24 +417,39 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
         cfg = resumed(cfg, old)
     meta = manifest.read(Path(cfg.data))  # the one read of dataset.json
-    cfg = cfg.resolved(meta)
-    effect = meta["effect"]
-    device = pick_device(cfg.device)
-    rank, world = distributed(device)
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", rank % torch.cuda.device_count())
+    return cfg.resolved(meta), meta
 
-    # ---------------- network, optimiser, data: all checked before anything is written -------
+
+@dataclass
+class Session:
+    """A run's live state: the network (and its DDP wrapper), optimiser, schedule, where it
+    stands, and its data."""
+
+    model: DeepShader
+    net: torch.nn.Module
+    optimiser: torch.optim.Optimizer
+    schedule: torch.optim.lr_scheduler.LRScheduler | None
+    step: int
+    before_s: float
+    """Training seconds of earlier calls (resumes)."""
+    train_ds: ShardDataset
+    val_ds: ShardDataset | None
+
+
+def restore(
+    cfg: TrainConfig, meta: dict, resume: bool, device: torch.device, world: int, rank: int
+) -> Session:
+    """The network, optimiser and data of a run: from its checkpoint when resuming, else new
+    (input statistics from the data set)."""
+    run = Path(cfg.out)
     torch.manual_seed(cfg.seed)
-    model, layout = build(cfg, effect)
+    model, _ = build(cfg, meta["effect"])
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
-    amp = autocast_dtype(cfg.precision, device)
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
-    resuming = resume and (run / "checkpoint.pt").exists()
-    if resuming:
+    if resume and (run / "checkpoint.pt").exists():
         state = load_checkpoint(run, device)
-        check_effect(state, effect, run)
+        check_effect(state, meta["effect"], run)
         _load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step, before_s = state["step"], state.get("train_s", 0.0)
@@ -444,10 +457,13 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         shift, scale = input_statistics(Path(cfg.data), meta=meta)
         model.in_shift.copy_(shift)
         model.in_scale.copy_(scale)
-    net = model
-    if world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(model)
-    loss_fn = get_loss(cfg.loss)
+    schedule = None
+    if cfg.schedule == "cosine":
+        done = step  # resumed runs continue the curve where they stopped
+        schedule = torch.optim.lr_scheduler.LambdaLR(
+            optimiser,
+            lambda s: 0.5 * (1 + math.cos(math.pi * min(s + done, cfg.steps) / cfg.steps)),
+        )
     train_ds = ShardDataset(
         Path(cfg.data),
         "train",
@@ -457,38 +473,69 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         cache_mb=cfg.cache_mb,
         meta=meta,
     )
-    schedule = None
-    if cfg.schedule == "cosine":
-        done = step  # resumed runs continue the curve where they stopped
-        schedule = torch.optim.lr_scheduler.LambdaLR(
-            optimiser,
-            lambda s: 0.5 * (1 + math.cos(math.pi * min(s + done, cfg.steps) / cfg.steps)),
-        )
-    has_val = any(s["path"].startswith("val/") for s in meta["shards"])
+    has_val = rank == 0 and any(s["path"].startswith("val/") for s in meta["shards"])
+    val_ds = (
+        ShardDataset(Path(cfg.data), "val", seed=1234, loop=False, meta=meta) if has_val else None
+    )
+    net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    return Session(model, net, optimiser, schedule, step, before_s, train_ds, val_ds)
+
+
+def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) -> dict:
+    """Run (or continue) training; the last metrics. Under torchrun every rank trains on its
+    share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
+    cfg, meta = open_run(cfg, resume)
+    device = pick_device(cfg.device)
+    rank, world = distributed(device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", rank % torch.cuda.device_count())
+    session = restore(cfg, meta, resume, device, world, rank)
     val_spp, test_spp = meta["spp"]["val"], meta["spp"]["test"]
-    if has_val and rank == 0 and val_spp < test_spp:
+    if session.val_ds and val_spp < test_spp:
         print(
             f"note: val references have {val_spp} spp (test {test_spp}); their noise caps the "
             "validation loss, `dsgen evaluate --split test` measures quality "
             "(render with --val-spp to validate against cleaner ones)",
             file=sys.stderr,
         )
-    val_ds = (
-        ShardDataset(Path(cfg.data), "val", seed=1234, loop=False, meta=meta) if has_val else None
-    )
-    if rank:
-        val_ds = None
-    batches = _batches(train_ds, cfg)
     if world > 1:
         torch.distributed.barrier()  # every rank checked before rank 0 writes
+    run = Path(cfg.out)
     if rank == 0:
         run.mkdir(parents=True, exist_ok=True)
-        atomic_write(saved, json.dumps(dataclasses.asdict(cfg), indent=2))
-    scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
-    log = Log(run, step) if rank == 0 else None
-    last = {"step": step, "params": parameter_count(model)}
+        atomic_write(run / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2))
+    log = Log(run, session.step) if rank == 0 else None
+    try:
+        last = loop(cfg, session, device, rank, log, val_spp, meta["effect"], show_progress)
+    finally:
+        if log:
+            log.close()
+    if world > 1:
+        torch.distributed.barrier()
+    return last
 
-    # ---------------- the loop ----------------
+
+def loop(
+    cfg: TrainConfig,
+    s: Session,
+    device: torch.device,
+    rank: int,
+    log: Log | None,
+    val_spp: int,
+    effect: str,
+    show_progress: bool,
+) -> dict:
+    """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0; the
+    last metrics."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    run = Path(cfg.out)
+    amp = autocast_dtype(cfg.precision, device)
+    scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
+    loss_fn = get_loss(cfg.loss)
+    batches = _batches(s.train_ds, cfg)
+    step = s.step
+    last = {"step": step, "params": parameter_count(s.model)}
     columns = (
         TextColumn("[bold]train"),
         BarColumn(),
@@ -502,23 +549,23 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
             x, y = x.to(device, memory_format=torch.channels_last), y.to(device)
             with torch.autocast(device.type, dtype=amp, enabled=amp is not None):
-                pred = net(x)
+                pred = s.net(x)
             loss = loss_fn(pred.float(), y)
             if not torch.isfinite(loss):
                 raise ValueError(
                     f"loss is {loss.item()} at step {step + 1} (diverged, or NaN/Inf in the data: "
                     "run `dsgen verify`); stopped, checkpoint.pt keeps the last saved step"
                 )
-            optimiser.zero_grad(set_to_none=True)
+            s.optimiser.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
-            scaler.step(optimiser)
+            scaler.step(s.optimiser)
             scaler.update()
-            if schedule:
-                schedule.step()
+            if s.schedule:
+                s.schedule.step()
             step, seen = step + 1, seen + len(x)
             rate = seen / (time.perf_counter() - t0)
             progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
-            elapsed = before_s + time.perf_counter() - t0
+            elapsed = s.before_s + time.perf_counter() - t0
             last = {
                 "step": step,
                 "split": "train",
@@ -529,25 +576,15 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             if step % cfg.checkpoint_every == 0:
                 # The stream restarts from (seed, step) at every checkpoint, as a resumed run
                 # starts it, so a run killed and resumed trains on the same batches.
-                train_ds.seed = cfg.seed + step
-                batches = _batches(train_ds, cfg)
+                s.train_ds.seed = cfg.seed + step
+                batches = _batches(s.train_ds, cfg)
             if rank > 0:
                 continue
             if step % 10 == 0 or step == cfg.steps:
                 log.write(last)
-            if val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
-                log.write(
-                    {
-                        "step": step,
-                        "split": "val",
-                        "val_spp": val_spp,
-                        **validate(model, val_ds, cfg, loss_fn, device),
-                    }
-                )
+            if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
+                val = validate(s.model, s.val_ds, cfg, loss_fn, device)
+                log.write({"step": step, "split": "val", "val_spp": val_spp, **val})
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                save_checkpoint(run, model, optimiser, step, cfg, elapsed, effect)
-    if log:
-        log.close()
-    if world > 1:
-        torch.distributed.barrier()
+                save_checkpoint(run, s.model, s.optimiser, step, cfg, elapsed, effect)
     return last
