@@ -97,8 +97,8 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
 
 @pytest.mark.parametrize("effect", ["dof", "mb"])  # mb: motion F is computed, not reordered
 def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect):
-    """Both the generic transform and the loader's (stored=True: no re-rounding of reordered
-    buffers) give exactly the tensors of `dsgen augment`'s baked samples."""
+    """The loader's online transform gives exactly the tensors of `dsgen augment`'s baked
+    samples (reordered buffers exact, motion rounded as a shard stores it)."""
     from dsgen.datasets import augment_dataset
 
     augment_dataset(datasets[effect], tmp_path / "six", show_progress=False)
@@ -107,14 +107,13 @@ def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect)
     baked = {k: decode(m) for k, m in read_samples(tmp_path / "six/train/tr-000000.tar")}
     for key, (arrays, ref, meta) in base.items():
         for name in augment.PAPER_SIX:
-            for stored in (False, True):
-                both, _ = augment.transform({**arrays, "RGB": ref}, meta, name, stored)
-                ref_t = both.pop("RGB")
-                b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
-                for (x1, y1), (x2, y2) in zip(
-                    examples(layout, both, ref_t), examples(layout, b_arrays, b_ref), strict=True
-                ):
-                    assert torch.equal(x1, x2) and torch.equal(y1, y2)
+            both, _ = augment.transform({**arrays, "RGB": ref}, meta, name)
+            ref_t = both.pop("RGB")
+            b_arrays, b_ref, _ = baked[key if name == "id" else f"{key}-{name}"]
+            for (x1, y1), (x2, y2) in zip(
+                examples(layout, both, ref_t), examples(layout, b_arrays, b_ref), strict=True
+            ):
+                assert torch.equal(x1, x2) and torch.equal(y1, y2)
 
 
 def test_loader_splits_shards_across_ranks(datasets, monkeypatch):

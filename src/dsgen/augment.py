@@ -105,12 +105,10 @@ def camera(cam: dict, name: str) -> dict:
     return {**cam, "to_world": new.tolist(), "width": width, "height": height, "K": K.tolist()}
 
 
-def transform_arrays(
-    arrays: dict[str, np.ndarray], name: str, stored: bool = False
-) -> dict[str, np.ndarray]:
-    """Buffers (schema names -> (H, W, C) float) as transform `name` renders them, rounded as a
-    shard stores them (half floats where they fit). `stored`: the buffers are as a shard stores
-    them already, so only computed ones (motion) need rounding; the rest are exact reorderings."""
+def transform_arrays(arrays: dict[str, np.ndarray], name: str) -> dict[str, np.ndarray]:
+    """Buffers of a stored sample (schema names -> (H, W, C) float, as decoded from a shard) as
+    transform `name` renders them, as a shard would store them: reorderings and sign flips of
+    stored values are exact, and computed ones (motion) are rounded as `exr.encode` rounds."""
     A = world_mirror(name)
     out = {}
     for key, a in arrays.items():
@@ -121,12 +119,12 @@ def transform_arrays(
             a = signed_permutation(a, A)
         elif frame == "image":
             a = motion(a, name)
-        out[key] = image(a, name) if stored and frame != "image" else exr.as_stored(image(a, name))
+        out[key] = exr.as_stored(image(a, name)) if frame == "image" else image(a, name)
     return out
 
 
 def transform(
-    arrays: dict[str, np.ndarray], meta: dict, name: str, stored: bool = False
+    arrays: dict[str, np.ndarray], meta: dict, name: str
 ) -> tuple[dict[str, np.ndarray], dict]:
     """A base sample's buffers and json as transform `name` renders them.
 
@@ -137,4 +135,4 @@ def transform(
     new = dict(meta)
     new["camera"] = camera(meta["camera"], name)
     new["augmentation"] = {"transform": name, "world_mirror": world_mirror(name).tolist()}
-    return transform_arrays(arrays, name, stored), new
+    return transform_arrays(arrays, name), new

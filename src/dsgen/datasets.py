@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from dsgen import augment
-from dsgen.effects import get_effect
-from dsgen.sample import Sample
+from dsgen.effects import EFFECTS, get_effect
+from dsgen.sample import Sample, nonfinite
 from dsgen.sample import decode as decode_sample
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, manifest
@@ -20,9 +20,7 @@ from dsgen.storage.shards import (
     ShardWriter,
     atomic_write,
     count_samples,
-    durable_replace,
     is_stale,
-    owned_tmp,
     read_samples,
     remove_stale,
     sha256,
@@ -115,11 +113,11 @@ def augment_dataset(
     listed = {e["path"] for e in meta["shards"]} if in_place else set()
     for rel, target in targets.items():  # written by an interrupted run: complete, or damaged?
         if target not in listed and (out / target).exists():
-            expected = counts[rel] * len(todo)
-            if count_samples(out / target) != expected:
+            expected, found = counts[rel] * len(todo), count_samples(out / target)
+            if found != expected:
                 raise DamagedShard(
-                    f"shard '{out / target}' holds {count_samples(out / target)} samples, "
-                    f"expected {expected}; delete it and rerun"
+                    f"shard '{out / target}' holds {found} samples, expected {expected}; "
+                    "delete it and rerun"
                 )
     jobs = [(rel, out / target) for rel, target in targets.items() if not (out / target).exists()]
     if not in_place:
@@ -149,7 +147,7 @@ def augment_dataset(
         "allow_env_flips": allow_env_flips,
         "source": str(ds.resolve()),
     }
-    kept = [e for e in meta["shards"] if in_place]
+    kept = meta["shards"] if in_place else []
     new = [t for t in targets.values() if t not in listed]
     return manifest.rewrite(out, meta, kept, new)
 
@@ -186,8 +184,7 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
     with ShardWriter(Path(target)) as writer:
         for key, members in read_samples(Path(source)):
             arrays, reference, info = decode_sample(members, f"{source}: sample {key!r}")
-            buffers = {**arrays, ref.name: reference}
-            bad = [n for n, a in buffers.items() if not np.isfinite(a).all()]
+            bad = nonfinite({**arrays, ref.name: reference})
             if bad:
                 raise ValueError(
                     f"{source}: sample {key!r} has NaN/Inf values in {', '.join(bad)}; "
@@ -205,8 +202,6 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
 
 def verify(ds: Path, show_progress: bool = True) -> list[str]:
     """Every problem found, one line each (empty: the data set is sound)."""
-    from dsgen.effects import EFFECTS
-
     ds = Path(ds)
     meta = manifest.read(ds, strict=False)
     problems = []
@@ -289,11 +284,8 @@ def iter_samples(ds: Path, meta: dict, problems: list[str] | None = None):
 def check_sample(arrays: dict[str, np.ndarray], reference: np.ndarray, ref_name: str) -> list[str]:
     """Value problems of one decoded sample: every buffer finite, and what its schema entry's
     `valid` requires."""
-    out = []
     buffers = {**arrays, ref_name: reference}
-    for name, a in buffers.items():
-        if not np.all(np.isfinite(a)):
-            out.append(f"{name} has {int((~np.isfinite(a)).sum())} NaN/Inf values")
+    out = [f"{name} has {n} NaN/Inf values" for name, n in nonfinite(buffers).items()]
     surface = arrays["mask"][..., 0] > 0 if "mask" in arrays else None
     for name, a in buffers.items():
         rule = (ATTRIBUTES.get(name) or REFERENCES[name]).valid
@@ -407,15 +399,11 @@ def merge(inputs: list[Path], out: Path) -> dict:
             rel = f"{split}/{i:02d}-{Path(p).name}-{name}"
             target = out / rel
             if not target.exists() or sha256(target) != entry["sha256"]:
+                data = (Path(p) / entry["path"]).read_bytes()
+                if hashlib.sha256(data).hexdigest() != entry["sha256"]:  # changed since checked
+                    raise DamagedShard(f"shard '{Path(p) / entry['path']}' changed while merging")
                 target.parent.mkdir(parents=True, exist_ok=True)
-                tmp = owned_tmp(target)
-                try:
-                    shutil.copyfile(Path(p) / entry["path"], tmp)
-                    durable_replace(tmp, target)
-                finally:
-                    tmp.unlink(missing_ok=True)
-                if sha256(target) != entry["sha256"]:
-                    raise DamagedShard(f"copy of '{Path(p) / entry['path']}' differs from it")
+                atomic_write(target, data)
             kept.append({**entry, "path": rel})
     remove_stale(out)
     merged = dict(first)

@@ -19,7 +19,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 from dsgen import augment
 from dsgen.effects import EffectSpec, get_effect
 from dsgen.effects.base import Layout
-from dsgen.sample import decode
+from dsgen.sample import decode, nonfinite
 from dsgen.schema import ATTRIBUTES, SPLITS
 from dsgen.storage import manifest
 from dsgen.storage.shards import read_samples
@@ -88,7 +88,7 @@ def random_crop(
 
 def _finite(shard: str, key: str, arrays: dict, ref: np.ndarray, meta: dict) -> tuple:
     """A decoded sample, refused if it holds NaN/Inf: one would turn every weight into NaN."""
-    bad = [n for n, a in {**arrays, "reference": ref}.items() if not np.isfinite(a).all()]
+    bad = nonfinite({**arrays, "reference": ref})
     if bad:
         raise ValueError(
             f"{shard}: sample {key!r} has NaN/Inf values in {', '.join(bad)}; run `dsgen verify`"
@@ -189,9 +189,7 @@ class ShardDataset(IterableDataset):
                     arrays, ref = random_crop(arrays, ref, self.crop, rng)
                 name = self.transforms[rng.integers(len(self.transforms))]
                 if name != "id":
-                    both, _ = augment.transform(
-                        {**arrays, self.layout.reference: ref}, meta, name, stored=True
-                    )
+                    both, _ = augment.transform({**arrays, self.layout.reference: ref}, meta, name)
                     ref = both.pop(self.layout.reference)
                     arrays = both
                 for example in examples(self.layout, arrays, ref):

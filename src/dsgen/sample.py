@@ -13,6 +13,12 @@ from dsgen.storage import exr
 from dsgen.storage.shards import DamagedShard
 
 
+def nonfinite(buffers: dict[str, np.ndarray]) -> dict[str, int]:
+    """NaN/Inf count of each buffer that has any (a sample with one must not be trained on)."""
+    counts = {name: int((~np.isfinite(a)).sum()) for name, a in buffers.items()}
+    return {name: n for name, n in counts.items() if n}
+
+
 def sample_key(scene: str, view: int) -> str:
     """A rendered sample's key: its scene and view index, `<scene>-<view:06d>`."""
     return f"{scene}-{view:06d}"

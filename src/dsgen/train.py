@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 import sys
@@ -25,7 +26,7 @@ from dsgen.loader import ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, check_shape, parameter_count
 from dsgen.storage import manifest
-from dsgen.storage.shards import atomic_write, durable_replace, owned_tmp
+from dsgen.storage.shards import atomic_write
 
 OPTIMISERS = ("adam", "adadelta", "sgd")
 LEARNING_RATES = {"adam": 3e-3, "adadelta": 1.0, "sgd": 1e-2}
@@ -105,7 +106,8 @@ class TrainConfig:
         ):
             if value not in known:
                 raise ValueError(f"{name} must be one of {', '.join(known)}, got {value!r}")
-        if self.precision == "fp16" and pick_device(self.device).type != "cuda":
+        device = pick_device(self.device)  # a device this machine lacks: one clear error
+        if self.precision == "fp16" and device.type != "cuda":
             raise ValueError("--precision fp16 needs a CUDA device; on CPU use bf16 or fp32")
         if self.cache_mb < 0:
             raise ValueError(f"--cache-mb must be >= 0, got {self.cache_mb}")
@@ -135,7 +137,6 @@ class TrainConfig:
         ):
             if value is not None and value < low:
                 raise ValueError(f"{name} must be >= {low}, got {value}")
-        pick_device(self.device)
         shape = dataclasses.replace(
             self,
             u0=spec.u0 if self.u0 is None else self.u0,
@@ -288,21 +289,26 @@ class Log:
             self.tb.close()
 
 
+def _row_step(line: str, csv_row: bool) -> int | None:
+    """The step of a metrics row; None for a header or a line cut by a kill."""
+    if csv_row:
+        first = line.split(",")[0]
+        return int(first) if first.isdigit() else None
+    try:
+        return int(json.loads(line)["step"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        return None
+
+
 def _truncate_rows(path: Path, step: int) -> None:
     """Keep the header and the rows of steps <= `step` of a metrics file (json lines or csv)."""
     lines = path.read_text().splitlines(keepends=True)
-    if path.suffix == ".csv":
-        keep = lines[:1] + [
-            ln for ln in lines[1:] if ln.split(",")[0].isdigit() and int(ln.split(",")[0]) <= step
-        ]
-    else:
-        keep = []
-        for ln in lines:
-            try:
-                if json.loads(ln)["step"] <= step:
-                    keep.append(ln)
-            except (json.JSONDecodeError, KeyError, TypeError):  # a line cut by a kill
-                pass
+    csv_rows = path.suffix == ".csv"
+    keep = lines[:1] if csv_rows else []
+    for ln in lines[len(keep) :]:
+        s = _row_step(ln, csv_rows)
+        if s is not None and s <= step:
+            keep.append(ln)
     if keep != lines:
         atomic_write(path, "".join(keep))
 
@@ -312,25 +318,21 @@ def save_checkpoint(
 ) -> None:
     """The run's state after `step` steps and `train_s` seconds of training (over resumes),
     renamed into place complete; weights that are not finite are never saved."""
-    bad = [n for n, p in model.state_dict().items() if not torch.isfinite(p).all()]
+    weights = model.state_dict()
+    bad = [n for n, p in weights.items() if not torch.isfinite(p).all()]
     if bad:
         raise ValueError(f"step {step}: weights {', '.join(bad)} are not finite; not saved")
-    tmp = owned_tmp(run / "checkpoint.pt")
-    try:
-        torch.save(
-            {
-                "model": model.state_dict(),
-                "optimiser": optimiser.state_dict(),
-                "step": step,
-                "train_s": train_s,
-                "config": dataclasses.asdict(cfg),
-                "effect": effect,
-            },
-            tmp,
-        )
-        durable_replace(tmp, run / "checkpoint.pt")
-    finally:
-        tmp.unlink(missing_ok=True)
+    state = {
+        "model": weights,
+        "optimiser": optimiser.state_dict(),
+        "step": step,
+        "train_s": train_s,
+        "config": dataclasses.asdict(cfg),
+        "effect": effect,
+    }
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    atomic_write(run / "checkpoint.pt", buffer.getvalue())
 
 
 def load_checkpoint(run: Path, device: str | torch.device = "cpu") -> dict:

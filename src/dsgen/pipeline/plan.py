@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,8 +121,6 @@ BYTES_PER_PIXEL = 4096
 def check_memory(res: int) -> None:
     """Refuse a --res whose one view would not fit this machine's memory (rather than a Dr.Jit
     allocation error deep in a render)."""
-    import os
-
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     need = res * res * BYTES_PER_PIXEL
     if need > total:

@@ -62,8 +62,10 @@ class TaskRenderer:
         is rendered or written."""
         for name in sorted(names - self._scenes.keys()):
             scene = recipes.load(self.recipes[name])
-            if scene.cameras:
-                check_cameras(scene, self.view_cfg, RenderScene(scene).probe)
+            if scene.cameras:  # the probe needs the scene built: keep it for the render
+                built = (name, RenderScene(scene), SurfaceSampler(scene))
+                check_cameras(scene, self.view_cfg, built[1].probe)
+                self._loaded = built
             self._scenes[name] = scene
 
     def scene(self, name: str) -> tuple[RenderScene, SurfaceSampler]:
@@ -123,8 +125,10 @@ class TaskRenderer:
             if pending is not None:
                 pending.result()
         keys = [sample_key(task.scene, i) for i in range(task.start, task.start + task.count)]
+        timing = timing_path(out, task.shard)
+        timing.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(
-            timing_path(out, task.shard),
+            timing,
             json.dumps({k: self.timings.pop(k) for k in keys if k in self.timings}, indent=1),
         )
         return True
@@ -135,6 +139,4 @@ TIMING_DIR = "timing"
 
 
 def timing_path(out: Path, shard: str) -> Path:
-    path = Path(out) / TIMING_DIR / Path(shard).with_suffix(".json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path
+    return Path(out) / TIMING_DIR / Path(shard).with_suffix(".json")

@@ -11,8 +11,13 @@ from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, sha2
 
 MANIFEST = "dataset.json"
 REQUIRED = ("effect", "resolution", "spp", "attributes", "reference", "samples", "shards")
-SHARD_PATH = re.compile(r"(train|val|test)/[^/\\]+\.tar")
+SHARD_PATH = re.compile(rf"({'|'.join(SPLITS)})/[^/\\]+\.tar")
 """The only shard paths a manifest may list: inside the data set, one split folder deep."""
+
+
+def per_split(entries: list[dict]) -> dict[str, int]:
+    """Samples per split of a manifest's shard entries."""
+    return {s: sum(e["samples"] for e in entries if e["path"].startswith(s + "/")) for s in SPLITS}
 
 
 def _write(out: Path, manifest: dict) -> None:
@@ -36,9 +41,10 @@ def write(
     for rel, count in shards.items():
         path = out / rel
         if path.exists():
-            if count_samples(path) != count:
+            found = count_samples(path)
+            if found != count:
                 raise DamagedShard(
-                    f"shard '{path}' holds {count_samples(path)} samples, expected {count}: "
+                    f"shard '{path}' holds {found} samples, expected {count}: "
                     "damaged; delete it and render again"
                 )
             entries.append({"path": rel, "samples": count, "sha256": sha256(path)})
@@ -62,10 +68,7 @@ def write(
         "config": config,
         "complete": not missing,
         "missing_shards": missing,
-        "samples": {
-            split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
-            for split in SPLITS
-        },
+        "samples": per_split(entries),
         "shards": entries,
     }
     _write(out, manifest)
@@ -131,9 +134,6 @@ def rewrite(out: Path, meta: dict, kept: list[dict], new: list[str]) -> dict:
     meta["shards"] = entries
     meta["missing_shards"] = []
     meta["complete"] = True
-    meta["samples"] = {
-        split: sum(e["samples"] for e in entries if e["path"].startswith(split + "/"))
-        for split in SPLITS
-    }
+    meta["samples"] = per_split(entries)
     _write(out, meta)
     return meta
