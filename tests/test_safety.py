@@ -601,3 +601,107 @@ def test_verify_applies_each_buffers_schema_rule(buffer, value, problem):
     target = ao if buffer == "AO" else arrays[buffer]
     target[1, 2] = value
     assert [p for p in check_sample(arrays, ao, "AO") if problem in p] != [], problem
+
+
+def _edit_manifest(ds: Path, change) -> None:
+    meta = json.loads((ds / "dataset.json").read_text())
+    change(meta)
+    (ds / "dataset.json").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("shard entry without sha256", "needs path, samples and sha256"),
+        ("unknown attribute", "dataset.json names unknown attributes ['Qs']"),
+        ("no reference", "dataset.json names reference []"),
+        ("listed shard missing", "in dataset.json is missing; run `dsgen verify`"),
+        ("render.json not json", "render.json' is not valid JSON"),
+        ("finalize without a render", "holds no render (no render.json); nothing to finalize"),
+        ("finalize of a cut shard", "holds 1 samples, expected 2: damaged"),
+        ("cut -aug shard of an interrupted augment", "holds 1 samples, expected 10"),
+        ("run config not json", "is not a dsgen run config"),
+        ("split dev", "--split must be train, val or test, got 'dev'"),
+        ("baseline --out a file", "is a file; expected a folder"),
+        ("preview --out a file", "is a file; expected a folder"),
+        ("envmaps --out a file", "is a file; expected a folder"),
+        ("stats --json in no folder", "its folder does not exist"),
+        ("shade input not an exr", "is not a readable EXR"),
+        ("shade output in no folder", "does not exist"),
+        ("export in no folder", "--onnx"),
+        ("attributes name nothing", "--attributes ',' names no buffer"),
+        ("DSGEN_SCENES not a folder", "is not a folder of scene recipes"),
+        ("evaluate data without the inputs", "lacks the network's inputs Ns"),
+    ],
+)
+def test_more_bad_inputs_are_one_line(case, message, ds, trained, recipes, tmp_path, monkeypatch):
+    """Every remaining error path: exit 2, one line naming the bad value, no traceback."""
+    (tmp_path / "f").write_text("keep")
+    render = ("render", "--effect", "ao", "--scenes", recipes, "--out", ds, *TINY)
+    if case == "shard entry without sha256":
+        _edit_manifest(ds, lambda m: m["shards"][0].pop("sha256"))
+        args = ("stats", ds)
+    elif case == "unknown attribute":
+        _edit_manifest(ds, lambda m: m.__setitem__("attributes", {"Qs": ["Qs"]}))
+        args = ("stats", ds)
+    elif case == "no reference":
+        _edit_manifest(ds, lambda m: m.__setitem__("reference", {}))
+        args = ("stats", ds)
+    elif case == "listed shard missing":
+        (ds / "train/st-000000.tar").unlink()
+        args = ("stats", ds)
+    elif case == "render.json not json":
+        (ds / "render.json").write_text("{")
+        args = render
+    elif case == "finalize without a render":
+        (ds / "render.json").unlink()
+        args = (*render, "--finalize")
+    elif case == "finalize of a cut shard":
+        cut_after_first_sample(ds / "train/st-000000.tar")
+        args = (*render, "--finalize")
+    elif case == "cut -aug shard of an interrupted augment":
+        aug = ds / "train/st-000000-aug.tar"
+        shutil.copy(ds / "test/su-000000.tar", aug)  # a complete tar, of the wrong size
+        cut_after_first_sample(aug)
+        args = ("augment", ds)
+    elif case == "run config not json":
+        run = tmp_path / "run"
+        shutil.copytree(trained, run)
+        (run / "config.json").write_text("{garbage")
+        args = ("train", ds, "--out", run, "--resume")
+    elif case == "split dev":
+        args = ("evaluate", trained, ds, "--split", "dev")
+    elif case == "baseline --out a file":
+        args = ("baseline", ds, "--method", "gtao", "--out", tmp_path / "f")
+    elif case == "preview --out a file":
+        args = ("preview", ds, "--out", tmp_path / "f")
+    elif case == "envmaps --out a file":
+        args = ("envmaps", "--out", tmp_path / "f")
+    elif case == "stats --json in no folder":
+        args = ("stats", ds, "--json", tmp_path / "none/s.json")
+    elif case == "shade input not an exr":
+        args = ("shade", trained, tmp_path / "f", tmp_path / "o.exr")
+    elif case == "shade output in no folder":
+        ((_, members),) = list(read_samples(ds / "test/su-000000.tar"))[:1]
+        (tmp_path / "a.exr").write_bytes(members["attrs.exr"])
+        args = ("shade", trained, tmp_path / "a.exr", tmp_path / "none/o.exr")
+    elif case == "export in no folder":
+        args = ("export", trained, "--onnx", tmp_path / "none/x.onnx")
+    elif case == "attributes name nothing":
+        args = (*render[: -len(TINY)], *TINY, "--attributes", ",")
+        args = [a if a != ds else tmp_path / "new" for a in args]
+    elif case == "DSGEN_SCENES not a folder":
+        monkeypatch.setenv("DSGEN_SCENES", str(tmp_path / "f"))
+        args = ("scenes", "list")
+    elif case == "evaluate data without the inputs":
+        few = tmp_path / "few"
+        r = cli("render", "--effect", "ao", "--scenes", recipes, "--out", few, *TINY,
+                "--attributes", "Ps,Ds")  # fmt: skip
+        assert r.exit_code == 0, r.output
+        args = ("evaluate", trained, few)
+    before = snapshot(ds)
+    r = cli(*args)
+    one_line_error(r, message, progress=case.startswith("cut -aug"))
+    assert "Traceback" not in r.output
+    assert snapshot(ds) == before and (tmp_path / "f").read_text() == "keep"
+    assert not (tmp_path / "new").exists() and not (tmp_path / "none").exists()
