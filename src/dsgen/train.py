@@ -219,7 +219,7 @@ def cpu_has_bf16() -> bool:
 
 def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     """The autocast dtype of a --precision on a device; None: full fp32. 'auto': fp16 on CUDA,
-    bf16 on CPUs with native bfloat16 (1.3x the samples/s of fp32 here, the same SSIM), else
+    bf16 on CPUs with native bfloat16 (faster here, the same SSIM: README), else
     fp32."""
     if precision == "auto":
         if device.type == "cuda":
