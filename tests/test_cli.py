@@ -308,3 +308,45 @@ def test_a_broken_recipe_in_dsgen_scenes_is_one_line(tmp_path, monkeypatch):
     assert result.exit_code == 2, result.output
     assert "cannot read scene recipe" in result.output and "bad.toml" in result.output
     assert len(result.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "module, cls, command, passed",
+    [
+        ("dsgen.pipeline.plan", "RenderConfig", "render", {"scenes", "texture_dirs", "params"}),
+        ("dsgen.train", "TrainConfig", "train", {"data", "out"}),
+    ],
+)
+def test_config_options_are_the_dataclass_fields(module, cls, command, passed):
+    """Read from the source, the fields are the imported dataclass's (names, defaults); every
+    field is an option with its docstring as help, or one the command passes itself."""
+    import dataclasses
+    import importlib
+
+    import typer
+
+    from dsgen.options import FACTORY, config_fields
+
+    real = {f.name: f for f in dataclasses.fields(getattr(importlib.import_module(module), cls))}
+    parsed = config_fields(module, cls)
+    assert [f.name for f in parsed] == list(real)
+    for f in parsed:
+        want = real[f.name].default
+        if want is dataclasses.MISSING:
+            made = real[f.name].default_factory is not dataclasses.MISSING
+            want = FACTORY if made else inspect_empty()
+        assert f.default is want or f.default == want, f.name
+    cmd = typer.main.get_command(app).commands[command]
+    options = {p.name: p for p in cmd.params if p.param_type_name == "option"}
+    for f in parsed:
+        if f.name in passed:
+            continue
+        assert options[f.name].help == f.doc
+        if f.default is not inspect_empty():
+            assert options[f.name].default == f.default, f.name
+
+
+def inspect_empty():
+    import inspect
+
+    return inspect.Parameter.empty

@@ -10,6 +10,8 @@ from typing import Annotated
 import click
 import typer
 
+from dsgen.options import config_options
+
 app = typer.Typer(
     help="Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders.",
     no_args_is_help=True,
@@ -95,34 +97,16 @@ def _opt(help: str, **kw):
 
 @app.command()
 @errors
+@config_options("dsgen.pipeline.plan", "RenderConfig", exclude=("scenes", "texture_dirs", "params"))
 def render(
-    effect: Annotated[str, _opt("Effect: ao, gi, dof, mb, sss, aa, multi, ibl, do.")],
+    fields: dict,
     out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
-    views: Annotated[int, _opt("Base views per train scene (train + val).")] = 1000,
-    test_views: Annotated[int, _opt("Base views per test scene.")] = 250,
     scenes: Annotated[str, _opt("Comma-separated: built-in names, train, test, all, recipes.")] = (
         "all"
     ),
-    res: Annotated[int | None, _opt("Square image size (default: the effect's, ao 512).")] = None,
-    spp: Annotated[int | None, _opt("Reference spp, train and val (default: ao 64).")] = None,
-    test_spp: Annotated[int | None, _opt("Reference spp, test (default: ao 1024).")] = None,
-    val_spp: Annotated[
-        int | None, _opt("Reference spp, val (default: --spp; the test spp validates quality).")
-    ] = None,
-    val_fraction: Annotated[float, _opt("Share of each train scene's views kept for val.")] = 0.1,
-    seed: Annotated[int, _opt("Data set seed; views derive from (seed, scene, view).")] = 0,
-    shard_size: Annotated[int, _opt("Views per shard.")] = 100,
-    attributes: Annotated[str, _opt("Stored buffers: inputs (Table 1 + mask), all, or a list.")] = (
-        "inputs"
-    ),
-    fov: Annotated[float, _opt("Horizontal field of view of sampled cameras, degrees.")] = 50.0,
-    texture_prob: Annotated[
-        float | None, _opt("Chance an object gets a texture (default: the effect's).")
-    ] = None,
     textures: Annotated[
         list[Path] | None, _opt("Image folder added to the texture pool (repeatable).")
     ] = None,
-    min_coverage: Annotated[float, _opt("Reject views with fewer surface pixels than this.")] = 0.6,
     param: Annotated[
         list[str] | None,
         _opt(
@@ -153,12 +137,13 @@ def render(
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
-    from dsgen.pipeline.plan import RenderConfig
+    from dsgen.pipeline.plan import RenderConfig, resolve
+    from dsgen.pipeline.run import check_executor, check_out, render_dataset
+    from dsgen.pipeline.run import finalize as finalize_dataset
 
     if threads < 0:
         raise ValueError(f"--threads must be >= 0 (0: all cores), got {threads}")
-    if workers is not None and workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
+    check_executor(executor, workers)
     params = parse_params(param or [])
     for option, value in (
         ("ao_radius", ao_radius),
@@ -168,38 +153,24 @@ def render(
     ):
         if value is not None:
             name, effects = ALIASES[option]
-            if effect not in effects:
+            if fields["effect"] not in effects:
                 raise ValueError(
-                    f"--{option.replace('_', '-')} applies to {', '.join(effects)}, not {effect!r}"
-                    f" (use --param {name}=VALUE for the effect's own parameter)"
+                    f"--{option.replace('_', '-')} applies to {', '.join(effects)}, not "
+                    f"{fields['effect']!r} (use --param {name}=VALUE for the effect's own "
+                    "parameter)"
                 )
             params[name] = value
-    cfg = RenderConfig(
-        effect=effect,
-        scenes=tuple(scenes.split(",")),
-        views=views,
-        test_views=test_views,
-        val_fraction=val_fraction,
-        res=res,
-        spp=spp,
-        test_spp=test_spp,
-        val_spp=val_spp,
-        seed=seed,
-        shard_size=shard_size,
-        attributes=attributes,
-        fov=fov,
-        texture_prob=texture_prob,
-        texture_dirs=tuple(str(t) for t in textures or ()),
-        min_coverage=min_coverage,
-        params=params,
+    job = resolve(
+        RenderConfig(
+            **fields,
+            scenes=tuple(scenes.split(",")),
+            texture_dirs=tuple(str(t) for t in textures or ()),
+            params=params,
+        )
     )
-    cfg.resolved()
-    from dsgen.pipeline.run import check_out, render_dataset
-    from dsgen.pipeline.run import finalize as finalize_dataset
-
     check_out(out)
     if finalize:
-        meta = finalize_dataset(cfg, out)
+        meta = finalize_dataset(job, out)
         missing = meta["missing_shards"]
         typer.echo(
             f"wrote {out}/dataset.json: {meta['samples']}; "
@@ -209,7 +180,7 @@ def render(
     backend.variant(variant)
     backend.set_threads(threads)
     report = render_dataset(
-        cfg,
+        job,
         out,
         variant,
         workers=workers,
@@ -342,73 +313,17 @@ def merge_cmd(
 
 @app.command("train")
 @errors
+@config_options("dsgen.train", "TrainConfig", exclude=("data", "out"))
 def train_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path, _opt("The run folder (config, checkpoint, logs).")],
-    steps: Annotated[int, _opt("Optimiser steps.")] = 1000,
-    batch_size: Annotated[int, _opt("Examples per step.")] = 8,
-    loss: Annotated[str, _opt("dssim (paper), l1, l2, dssim+l1, dssim+l2.")] = "dssim",
-    u0: Annotated[int | None, _opt("Kernels on level 0 (default: Table 1).")] = None,
-    levels: Annotated[int | None, _opt("Levels (default: Table 1).")] = None,
-    kernel: Annotated[int | None, _opt("Kernel size (default: Table 1).")] = None,
-    init: Annotated[str, _opt("Weights: he (fan-in, leaky ReLU) or torch (PyTorch's).")] = "he",
-    optimiser: Annotated[str, _opt("adam, adadelta (the paper's, decay 0.9) or sgd.")] = "adam",
-    lr: Annotated[
-        float | None, _opt("Learning rate (default: adam 0.003, adadelta 1, sgd 0.01).")
-    ] = None,
-    seed: Annotated[int, _opt("Seed of weights and sample order.")] = 0,
-    checkpoint_every: Annotated[int, _opt("Steps between checkpoints.")] = 200,
-    val_every: Annotated[int, _opt("Steps between validation losses.")] = 200,
-    workers: Annotated[int, _opt("Data-loader worker processes.")] = 0,
-    augment: Annotated[
-        str, _opt("auto (online unless augmented already), online (a random flip/rotation), none.")
-    ] = "auto",
-    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "auto",
-    normalise: Annotated[
-        str, _opt("stats: condition inputs by the train split's mean and deviation; none: raw.")
-    ] = "stats",
-    crop: Annotated[
-        int, _opt("Train on random square crops of this size (0: whole images).")
-    ] = 128,
-    schedule: Annotated[str, _opt("Learning rate: cosine decay over --steps, or constant.")] = (
-        "cosine"
-    ),
-    cache_mb: Annotated[
-        int, _opt("Decoded training samples kept in memory, MiB per loader process (0: none).")
-    ] = 4096,
-    precision: Annotated[
-        str,
-        _opt("auto (fp16 on CUDA, bf16 on CPUs with BF16, else fp32), fp32, bf16, fp16 (CUDA)."),
-    ] = "auto",
+    fields: dict,
     resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
 ):
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
     from dsgen.train import TrainConfig, train
 
-    cfg = TrainConfig(
-        data=str(dataset),
-        out=str(out),
-        steps=steps,
-        batch_size=batch_size,
-        loss=loss,
-        u0=u0,
-        levels=levels,
-        kernel=kernel,
-        init=init,
-        optimiser=optimiser,
-        lr=lr,
-        seed=seed,
-        checkpoint_every=checkpoint_every,
-        val_every=val_every,
-        workers=workers,
-        augment=augment,
-        device=device,
-        normalise=normalise,
-        crop=crop,
-        schedule=schedule,
-        precision=precision,
-        cache_mb=cache_mb,
-    )
+    cfg = TrainConfig(data=str(dataset), out=str(out), **fields)
     last = train(cfg, resume)
     typer.echo(f"trained {out}: step {last['step']}, loss {last.get('loss', float('nan')):.4f}")
 

@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from dsgen import augment
 from dsgen.effects import EFFECTS, get_effect
+from dsgen.pipeline import executors
 from dsgen.sample import Sample, nonfinite
 from dsgen.sample import decode as decode_sample
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
@@ -96,8 +97,8 @@ def augment_dataset(
     done = meta.get("augmentation")
     if in_place and done and done["transforms"] != list(transforms):
         raise ValueError(f"'{ds}' is already augmented with {done['transforms']}")
-    if executor not in ("local", "ray"):
-        raise ValueError(f"unknown executor {executor!r}; known: local, ray")
+    if executor not in executors.EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
     command = {
         "source": str(ds.resolve()),
         "transforms": list(transforms),
@@ -127,15 +128,8 @@ def augment_dataset(
     with progress:
         progress.update(bar, completed=total - sum(counts[rel] for rel, _ in jobs) * len(todo))
         if executor == "ray":
-            import ray
-
-            if not ray.is_initialized():
-                ray.init(address=address, log_to_driver=False)
-            remote = ray.remote(num_cpus=1, max_retries=3, retry_exceptions=True)(augment_shard)
-            refs = [remote.remote(str(ds / rel), str(target), todo, meta) for rel, target in jobs]
-            while refs:
-                finished, refs = ray.wait(refs, num_returns=1)
-                progress.advance(bar, ray.get(finished[0]))
+            calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
+            executors.ray_map(augment_shard, calls, lambda n: progress.advance(bar, n), address)
         else:
             for rel, target in jobs:
                 progress.advance(bar, augment_shard(ds / rel, target, todo, meta))

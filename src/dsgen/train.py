@@ -47,42 +47,50 @@ class TrainConfig:
     out: str
     """The run folder: config, checkpoints, logs."""
     steps: int = 1000
+    """Optimiser steps."""
     batch_size: int = 8
+    """Examples per step."""
     loss: str = "dssim"
     """dssim (paper), l1, l2, dssim+l1 or dssim+l2 (Sec. 6.3)."""
     u0: int | None = None
-    """Kernels on level 0; None: the effect's Table 1 value."""
+    """Kernels on level 0 (default: the effect's Table 1 value)."""
     levels: int | None = None
+    """Levels (default: Table 1)."""
     kernel: int | None = None
+    """Kernel size (default: Table 1)."""
     init: str = "he"
-    """Weights: 'he' (fan-in for leaky ReLUs, keeps every level alive) or 'torch' (PyTorch's)."""
+    """Weights: he (fan-in for leaky ReLUs, keeps every level alive) or torch (PyTorch's)."""
     optimiser: str = "adam"
     """adam (measured best), adadelta (the paper's: decay 0.9) or sgd (momentum 0.9)."""
     lr: float | None = None
-    """None: the optimiser's default (LEARNING_RATES)."""
+    """Learning rate (default: adam 0.003, adadelta 1, sgd 0.01)."""
     seed: int = 0
+    """Seed of weights and sample order."""
     checkpoint_every: int = 200
+    """Steps between checkpoints."""
     val_every: int = 200
+    """Steps between validation losses."""
     val_batches: int = 4
+    """Batches of the val split per validation loss."""
     workers: int = 0
     """Data-loader worker processes (0: decode in the training process)."""
     augment: str = "auto"
-    """'online' (a random dihedral transform per sample, as `dsgen augment` bakes), 'none', or
-    'auto': online unless the data set is augmented already."""
+    """online (a random dihedral transform per sample, as 'dsgen augment' bakes), none, or auto:
+    online unless the data set is augmented already."""
     device: str = "auto"
-    """'auto' (cuda if available, else cpu), 'cpu' or 'cuda'."""
+    """auto (cuda if available, else cpu), cpu or cuda."""
     normalise: str = "stats"
-    """'stats': inputs conditioned per channel by the train split's mean and deviation (kept in
-    the network, so shade and ONNX apply them); 'none': raw buffers as the paper feeds them."""
+    """stats: inputs conditioned per channel by the train split's mean and deviation (kept in
+    the network, so shade and ONNX apply them); none: raw buffers as the paper feeds them."""
     crop: int = 128
-    """Train on random crop x crop windows (0: whole images, as the paper)."""
+    """Train on random square crops of this size (0: whole images, as the paper)."""
     schedule: str = "cosine"
-    """Learning rate: 'constant', or 'cosine' decay to 0 over `steps`."""
+    """Learning rate: cosine decay to 0 over --steps, or constant."""
     cache_mb: int = 4096
-    """Decoded training samples kept in memory, per loader process (0: decode every epoch)."""
+    """Decoded training samples kept in memory, MiB per loader process (0: decode every epoch)."""
     precision: str = "auto"
-    """Autocast of the forward pass: 'auto' (fp16 with loss scaling on CUDA, bf16 on CPUs with
-    AVX-512 BF16 / AMX, else fp32), 'fp32', 'bf16' (those CPUs, and GPUs) or 'fp16' (CUDA only)."""
+    """Autocast of the forward pass: auto (fp16 with loss scaling on CUDA, bf16 on CPUs with
+    AVX-512 BF16 / AMX, else fp32), fp32, bf16 (those CPUs, and GPUs) or fp16 (CUDA only)."""
 
     def resolved(self, meta: dict | None = None) -> TrainConfig:
         """This config with the effect's defaults filled in and every value checked against

@@ -11,11 +11,10 @@ import os
 import queue
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
 
-from dsgen.pipeline.plan import RenderConfig, Task
+from dsgen.pipeline.plan import Job, Task
 
 EXECUTORS = ("local", "ray")
 
@@ -25,43 +24,37 @@ Tick = Callable[[int], None]
 _renderer = None
 
 
-def _worker_renderer(cfg_json: dict, variant: str | None, threads: int):
-    """This process's TaskRenderer for the config (one per process, reused across its tasks)."""
+def local_renderer(job: Job, variant: str | None, threads: int):
+    """This process's TaskRenderer for the job (one per process, reused across its tasks)."""
     global _renderer
-    if _renderer is None or _renderer.cfg.to_json() != cfg_json:
+    if _renderer is None or _renderer.job.cfg != job.cfg:
         from dsgen import backend
 
         backend.variant(variant)  # before any renderer module is imported
         backend.set_threads(threads)
         from dsgen.pipeline.worker import TaskRenderer
 
-        _renderer = TaskRenderer(RenderConfig.from_json(cfg_json), variant)
+        _renderer = TaskRenderer(job, variant)
     return _renderer
 
 
 def run_task(
-    cfg_json: dict, out: str, task: dict, variant: str | None, threads: int, ticks=None
+    job: Job, out: str, task: Task, variant: str | None, threads: int, ticks=None
 ) -> tuple[int, float, str]:
     """Render one task (a process or Ray worker's entry point): (views, render seconds, variant)."""
-    renderer = _worker_renderer(cfg_json, variant, threads)
+    renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
-    task = Task(**task)
     renderer.run_task(
         Path(out), task, (lambda: ticks.put(1)) if ticks is not None else lambda: None
     )
     return task.count, renderer.render_seconds - before, renderer.variant
 
 
-def local_renderer(cfg: RenderConfig, variant: str | None, threads: int):
-    """The TaskRenderer this process uses for `cfg` (created once)."""
-    return _worker_renderer(cfg.to_json(), variant, threads)
-
-
 def in_process(
-    cfg: RenderConfig, out: Path, variant, tasks: list[Task], threads: int, tick: Tick
+    job: Job, out: Path, variant, tasks: list[Task], threads: int, tick: Tick
 ) -> tuple[float, set[str]]:
     """Run the tasks one after another here; (render seconds, variants)."""
-    renderer = local_renderer(cfg, variant, threads)
+    renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
     for task in tasks:
         renderer.run_task(out, task, lambda: tick(1))
@@ -77,12 +70,12 @@ def _set_ticks(ticks) -> None:
     _ticks = ticks
 
 
-def _pool_task(cfg_json: dict, out: str, task: dict, variant: str | None, threads: int):
-    return run_task(cfg_json, out, task, variant, threads, _ticks)
+def _pool_task(job: Job, out: str, task: Task, variant: str | None, threads: int):
+    return run_task(job, out, task, variant, threads, _ticks)
 
 
 def in_processes(
-    cfg: RenderConfig, out: Path, variant, tasks: list[Task], workers: int, threads: int, tick: Tick
+    job: Job, out: Path, variant, tasks: list[Task], workers: int, threads: int, tick: Tick
 ) -> tuple[float, set[str]]:
     """Run the tasks in `workers` fresh processes (spawned: no inherited renderer state)."""
     ctx = get_context("spawn")
@@ -91,10 +84,7 @@ def in_processes(
     with ProcessPoolExecutor(
         workers, mp_context=ctx, initializer=_set_ticks, initargs=(ticks,)
     ) as pool:
-        pending = {
-            pool.submit(_pool_task, cfg.to_json(), str(out), asdict(t), variant, threads)
-            for t in tasks
-        }
+        pending = {pool.submit(_pool_task, job, str(out), t, variant, threads) for t in tasks}
         while pending:
             done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
             _drain(ticks, tick)
@@ -115,32 +105,40 @@ def _drain(ticks, tick: Tick) -> None:
 
 
 def on_ray(
-    cfg: RenderConfig, out: Path, variant, tasks: list[Task], address: str | None, tick: Tick
+    job: Job, out: Path, variant, tasks: list[Task], address: str | None, tick: Tick
 ) -> tuple[float, set[str]]:
     """One Ray task per shard task (GPU tasks ask for a GPU), retried on worker failure."""
+    seconds, variants = 0.0, set()
+
+    def done(result: tuple[int, float, str]) -> None:
+        nonlocal seconds
+        views, s, v = result
+        tick(views)
+        seconds += s
+        variants.add(v)
+
+    gpus = 1 if variant == "cuda_ad_rgb" else 0
+    calls = [(job, str(out), t, variant, 1) for t in tasks]
+    ray_map(run_task, calls, done, address, gpus)
+    return seconds, variants
+
+
+def ray_map(
+    fn: Callable, calls: list[tuple], done: Callable, address: str | None, gpus: int = 0
+) -> None:
+    """Run fn(*args) for every args of `calls` as Ray tasks (one CPU, `gpus` GPUs, retried three
+    times on failure), calling `done` with each result as it arrives: the one Ray driver loop."""
     try:
         import ray
     except ImportError:
         raise ValueError("--executor ray needs Ray: pip install 'dsgen[ray]'") from None
     if not ray.is_initialized():
         ray.init(address=address, log_to_driver=False)
-    gpu = 1 if variant == "cuda_ad_rgb" else 0
-    remote = ray.remote(num_cpus=1, num_gpus=gpu, max_retries=3, retry_exceptions=True)(run_task)
-    refs = {remote.remote(cfg.to_json(), str(out), asdict(t), variant, 1): t for t in tasks}
-    seconds, variants = 0.0, set()
-    pending = list(refs)
+    remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=3, retry_exceptions=True)(fn)
+    pending = [remote.remote(*args) for args in calls]
     while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        views, s, v = ray.get(done[0])
-        tick(views)
-        seconds += s
-        variants.add(v)
-    return seconds, variants
-
-
-def default_workers() -> int:
-    """Worker processes when --workers is not given: one (see the README's measurements)."""
-    return 1
+        finished, pending = ray.wait(pending, num_returns=1)
+        done(ray.get(finished[0]))
 
 
 def threads_per_worker(workers: int) -> int:

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dsgen.effects import get_effect
-from dsgen.effects.base import make_params, params_to_json
+from dsgen.effects.base import EffectSpec, make_params, params_to_json
 from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import Recipe, builtin_recipes, parse
+from dsgen.schema import REFERENCES, Buffer
 from dsgen.storage.shards import atomic_write
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -27,36 +28,39 @@ class RenderConfig:
     """Everything that determines a data set's bytes; saved as `render.json` beside it."""
 
     effect: str
-    """Effect name from the effect table (ao, ...)."""
+    """Effect: ao, gi, dof, mb, sss, aa, multi, ibl or do (see 'dsgen effects')."""
     scenes: tuple[str, ...] = ("all",)
-    """Built-in names, 'train', 'test', 'all', or recipe paths."""
+    """Built-in names, train, test, all, or recipe paths."""
     views: int = 1000
     """Base views per train scene (train + val), as in the paper."""
     test_views: int = 250
     """Base views per test scene."""
     val_fraction: float = 0.1
-    """Fraction of each train scene's views that go to val (paper: 6,000 of 60,000)."""
+    """Share of each train scene's views kept for val (paper: 6,000 of 60,000)."""
     res: int | None = None
-    """Image width and height; None means the effect's default."""
+    """Square image size, pixels (default: the effect's, ao 512)."""
     spp: int | None = None
-    """Reference spp for train and val; None means the effect's default."""
+    """Reference spp of train and val (default: the effect's, ao 64)."""
     test_spp: int | None = None
-    """Reference spp for test; None means the effect's default."""
+    """Reference spp of test (default: the effect's, ao 1024)."""
     val_spp: int | None = None
-    """Reference spp for val; None: the train spp. Validation against references as noisy as
-    the train ones is capped by their noise; the test spp makes it measure quality."""
+    """Reference spp of val (default: --spp). Validation against references as noisy as the train
+    ones is capped by their noise; the test spp makes it measure quality."""
     seed: int = 0
     """Data set seed; every view's randomness derives from (seed, scene, view index)."""
     shard_size: int = 100
     """Views per shard (one task)."""
     attributes: str = "inputs"
-    """'inputs' (the effect's Table 1 inputs + mask), 'all', or a comma-separated list."""
+    """Stored buffers: inputs (the effect's Table 1 inputs + mask), all, or a comma-separated
+    list."""
     fov: float = 50.0
+    """Horizontal field of view of sampled cameras, degrees."""
     texture_prob: float | None = None
-    """Chance an object is textured; None means the effect's default."""
+    """Chance an object gets a texture (default: the effect's)."""
     texture_dirs: tuple[str, ...] = ()
     """Image folders added to the procedural texture pool."""
     min_coverage: float = 0.6
+    """Reject views whose share of surface pixels is below this."""
     params: dict = field(default_factory=dict)
     """Effect parameters (fields of the effect's params dataclass)."""
 
@@ -192,6 +196,51 @@ def plan(cfg: RenderConfig, recipes: list[Recipe]) -> list[Task]:
                 count = min(cfg.shard_size, views.stop - start)
                 tasks.append(Task(split, recipe.name, start, count, spp))
     return tasks
+
+
+@dataclass(frozen=True)
+class Job:
+    """A render resolved once (checked config, effect, scenes, tasks, stored buffers) and passed
+    down to the executors, workers and finalize; picklable, so worker processes get it whole."""
+
+    cfg: RenderConfig
+    """The config with the effect's defaults filled in (what render.json holds)."""
+    spec: EffectSpec
+    recipes: dict[str, Recipe]
+    """The selected scenes by name, in render order."""
+    tasks: tuple[Task, ...]
+    """Every task of the full render, scene by scene."""
+    stored: tuple[Buffer, ...]
+    """Attribute buffers each sample stores, in order."""
+
+    @property
+    def reference(self) -> Buffer:
+        return REFERENCES[self.spec.reference]
+
+    def scenes_by_split(self) -> dict[str, list[str]]:
+        """Scene names per split, as dataset.json lists them."""
+        splits: dict[str, list[str]] = {}
+        for r in self.recipes.values():
+            for split in ("test",) if r.split == "test" else ("train", "val"):
+                splits.setdefault(split, []).append(r.name)
+        return splits
+
+
+def resolve(cfg: RenderConfig | Job) -> Job:
+    """The job of a render config: defaults filled, every value checked, scenes parsed, tasks
+    planned (a Job is returned as it is)."""
+    if isinstance(cfg, Job):
+        return cfg
+    cfg = cfg.resolved()
+    spec = get_effect(cfg.effect)
+    recipes = resolve_scenes(cfg.scenes)
+    return Job(
+        cfg,
+        spec,
+        {r.name: r for r in recipes},
+        tuple(plan(cfg, recipes)),
+        tuple(spec.stored(cfg.attributes)),
+    )
 
 
 def check_config(out: Path, cfg: RenderConfig) -> None:

@@ -15,7 +15,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from dsgen.pipeline.plan import RenderConfig, Task, check_config, plan, resolve_scenes, save_config
+from dsgen.pipeline.plan import Job, RenderConfig, Task, check_config, resolve, save_config
 from dsgen.scene.recipe import load
 from dsgen.storage import manifest
 from dsgen.storage.shards import remove_stale
@@ -65,7 +65,7 @@ def select(tasks: list[Task], task_index: int | None, num_tasks: int | None) -> 
 
 
 def render_dataset(
-    cfg: RenderConfig,
+    cfg: RenderConfig | Job,
     out: Path,
     variant: str | None = None,
     show_progress: bool = True,
@@ -78,32 +78,61 @@ def render_dataset(
 ) -> RenderReport:
     """Render the tasks of `cfg` (or a slice) into `out`, skipping complete shards; a full run
     writes dataset.json, a slice leaves that to `finalize` once every slice is done."""
-    from dsgen.pipeline import executors
-
     start = time.perf_counter()
     out = Path(out)
     check_out(out)
-    cfg = cfg.resolved()
+    job = resolve(cfg)
+    check_executor(executor, workers)
+    workers = workers or 1
+    mine = select(tasks or list(job.tasks), task_index, num_tasks)
+    todo = [t for t in mine if not (out / t.shard).exists()]
+    load_needed(job, todo, variant, executor, workers)
+    save_config(out, job.cfg)
+    seconds, variants = dispatch(
+        job, out, variant, mine, todo, show_progress, executor, address, workers
+    )
+    meta = {} if task_index is not None else finalize(job, out, variants)
+    return RenderReport(meta, sum(t.count for t in todo), time.perf_counter() - start, seconds)
+
+
+def check_executor(executor: str, workers: int | None) -> None:
+    """Refuse an unknown executor or a worker count below one."""
+    from dsgen.pipeline import executors
+
     if executor not in executors.EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
-    workers = executors.default_workers() if workers is None else workers
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    recipes = resolve_scenes(cfg.scenes)
-    all_tasks = plan(cfg, recipes)
-    mine = select(tasks or all_tasks, task_index, num_tasks)
-    todo = [t for t in mine if not (out / t.shard).exists()]
-    # Every scene to render loads (and so is checked) before anything is written; rendering
-    # here, the renderer keeps them, elsewhere the workers load them again.
+
+
+def load_needed(job: Job, todo: list[Task], variant, executor: str, workers: int) -> None:
+    """Load (and so check) every scene still to render before anything is written; rendering in
+    this process, the renderer keeps them, elsewhere the workers load them again."""
+    from dsgen.pipeline import executors
+
     needed = {t.scene for t in todo}
     if executor == "local" and workers == 1:
-        threads = 0  # this process keeps its own thread count (--threads)
-        executors.local_renderer(cfg, variant, threads).load_scenes(needed)
+        executors.local_renderer(job, variant, 0).load_scenes(needed)
     else:
-        for r in recipes:
-            if r.name in needed:
-                load(r)
-    save_config(out, cfg)
+        for name in needed:
+            load(job.recipes[name])
+
+
+def dispatch(
+    job: Job,
+    out: Path,
+    variant,
+    mine: list[Task],
+    todo: list[Task],
+    show_progress: bool,
+    executor: str,
+    address: str | None,
+    workers: int,
+) -> tuple[float, set[str]]:
+    """Run the tasks still to do on the executor with a progress bar over `mine`; (render
+    seconds, variants)."""
+    from dsgen.pipeline import executors
+
     total = sum(t.count for t in mine)
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -115,7 +144,7 @@ def render_dataset(
         TimeRemainingColumn(),
         disable=not show_progress,
     ) as progress:
-        bar = progress.add_task(f"{cfg.effect} -> {out}", total=total, rate="")
+        bar = progress.add_task(f"{job.cfg.effect} -> {out}", total=total, rate="")
         progress.update(bar, completed=total - sum(t.count for t in todo))
 
         def tick(views: int) -> None:
@@ -124,49 +153,35 @@ def render_dataset(
             progress.update(bar, rate=f"{speed:.2f}/s" if speed else "")
 
         if executor == "ray":
-            seconds, variants = executors.on_ray(cfg, out, variant, todo, address, tick)
-        elif workers == 1:
-            seconds, variants = executors.in_process(cfg, out, variant, todo, threads, tick)
-        else:
-            threads = executors.threads_per_worker(workers)
-            seconds, variants = executors.in_processes(
-                cfg, out, variant, todo, workers, threads, tick
-            )
-    sliced = task_index is not None
-    meta = {} if sliced else finalize(cfg, out, variants)
-    return RenderReport(meta, sum(t.count for t in todo), time.perf_counter() - start, seconds)
+            return executors.on_ray(job, out, variant, todo, address, tick)
+        if workers == 1:  # this process keeps its own thread count (--threads)
+            return executors.in_process(job, out, variant, todo, 0, tick)
+        threads = executors.threads_per_worker(workers)
+        return executors.in_processes(job, out, variant, todo, workers, threads, tick)
 
 
-def finalize(cfg: RenderConfig, out: Path, variants: set[str] | None = None) -> dict:
+def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = None) -> dict:
     """Write dataset.json from the shards present (listing missing ones) after checking that
     `cfg` is the render of `out`; drop temporaries whose writers are gone (those of renders still
     running stay)."""
     from importlib.metadata import version
 
     from dsgen import __version__, backend
-    from dsgen.effects import get_effect
-    from dsgen.schema import REFERENCES
 
     out = Path(out)
-    cfg = cfg.resolved()
+    job = resolve(cfg)
     if not (out / "render.json").is_file():
         raise ValueError(f"'{out}' holds no render (no render.json); nothing to finalize")
-    check_config(out, cfg)
-    recipes = resolve_scenes(cfg.scenes)
+    check_config(out, job.cfg)
     remove_stale(out)
-    spec = get_effect(cfg.effect)
-    splits = {}
-    for r in recipes:
-        for split in ("test",) if r.split == "test" else ("train", "val"):
-            splits.setdefault(split, []).append(r.name)
     variant = ", ".join(sorted(variants)) if variants else backend.variant()
     return manifest.write(
         out,
-        config=cfg.to_json(),
-        attributes=spec.stored(cfg.attributes),
-        reference=REFERENCES[spec.reference],
-        scenes=splits,
-        shards={t.shard: t.count for t in plan(cfg, recipes)},
+        config=job.cfg.to_json(),
+        attributes=list(job.stored),
+        reference=job.reference,
+        scenes=job.scenes_by_split(),
+        shards={t.shard: t.count for t in job.tasks},
         versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
-        files=input_files(cfg.params),
+        files=input_files(job.cfg.params),
     )

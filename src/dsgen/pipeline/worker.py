@@ -12,9 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from dsgen import backend
-from dsgen.effects import get_effect
 from dsgen.effects.base import ViewContext, make_params
-from dsgen.pipeline.plan import RenderConfig, Task, resolve_scenes
+from dsgen.pipeline.plan import Job, Task
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
@@ -22,19 +21,19 @@ from dsgen.sample import Sample, provenance, sample_key
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
-from dsgen.schema import REFERENCES
 from dsgen.seeds import effect_rng
 from dsgen.storage.shards import ShardWriter, atomic_write
 from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, sample_view
 
 
 class TaskRenderer:
-    """Renders the views of one RenderConfig; keeps the scene it rendered last loaded."""
+    """Renders the views of one render job; keeps the scene it rendered last loaded."""
 
-    def __init__(self, cfg: RenderConfig, variant: str | None = None):
-        self.cfg = cfg
+    def __init__(self, job: Job, variant: str | None = None):
+        cfg = self.cfg = job.cfg
+        self.job = job
         self.variant = backend.variant(variant)
-        self.spec = get_effect(cfg.effect)
+        self.spec = job.spec
         self.effect = self.spec.make_renderer(make_params(self.spec, cfg.params))
         pool = textures.pool([Path(d) for d in cfg.texture_dirs])
         self.textures = TexturePool(pool)
@@ -46,9 +45,7 @@ class TaskRenderer:
             texture_prob=cfg.texture_prob,
             textures=len(pool),
         )
-        self.recipes = {r.name: r for r in resolve_scenes(cfg.scenes)}
-        self.attrs = self.spec.stored(cfg.attributes)
-        self.ref = REFERENCES[self.spec.reference]
+        self.attrs, self.ref = list(job.stored), job.reference
         self.timings: dict[str, dict] = {}
         """Seconds per phase of each view rendered, by key (kept out of the shards, whose bytes
         must not depend on the machine's speed)."""
@@ -61,7 +58,7 @@ class TaskRenderer:
         """Load (and so check) the scenes named, their fixed cameras included, before anything
         is rendered or written."""
         for name in sorted(names - self._scenes.keys()):
-            scene = recipes.load(self.recipes[name])
+            scene = recipes.load(self.job.recipes[name])
             if scene.cameras:  # the probe needs the scene built: keep it for the render
                 built = (name, RenderScene(scene), SurfaceSampler(scene))
                 check_cameras(scene, self.view_cfg, built[1].probe)
