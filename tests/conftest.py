@@ -1,37 +1,8 @@
-"""Shared fixtures: the renderer variant once per session, and small analytic scenes."""
+"""Shared fixtures: the renderer variant once per session, one torch thread for small images."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import numpy as np
 import pytest
-import trimesh
-
-from dsgen.scene.model import Scene, SceneObject
-
-
-def box(size, center, name: str) -> SceneObject:
-    """An axis-aligned box object (outward-wound triangles)."""
-    m = trimesh.creation.box(size)
-    m.apply_translation(center)
-    return SceneObject(name, np.asarray(m.vertices, float), np.asarray(m.faces))
-
-
-def floor_and_wall(d: float) -> Scene:
-    """A large floor with its top at y = 0 and a tall wall whose face is the plane x = d."""
-    return Scene(
-        "floor_wall",
-        "train",
-        [
-            box((400, 1, 400), (0, -0.5, 0), "floor"),
-            box((1, 400, 400), (d + 0.5, 0, 0), "wall"),
-        ],
-    )
-
-
-def open_plane() -> Scene:
-    return Scene("plane", "train", [box((400, 1, 400), (0, -0.5, 0), "floor")])
 
 
 @pytest.fixture(scope="module")
@@ -56,70 +27,3 @@ def mi():
     import dsgen.render.integrators.ao  # noqa: F401
 
     return mitsuba
-
-
-def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0, pool=None):
-    """A ViewContext for one hand-made view: what the worker hands an effect's renderer."""
-    from types import SimpleNamespace
-
-    from dsgen.effects.base import ViewContext
-    from dsgen.render.attributes import render_attributes
-    from dsgen.render.geometry import RenderScene
-    from dsgen.render.materials import MaterialTable, TexturePool
-
-    rs = RenderScene(scene)
-    textures = TexturePool(np.zeros((0, 1, 1, 3), np.float32) if pool is None else pool)
-    table = MaterialTable(materials, rs.origins, textures)
-    attributes = render_attributes(rs, camera, light, table)
-    view = SimpleNamespace(camera=camera, light=light, materials=materials, seed=seed)
-    return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed))
-
-
-def ground(size: float = 6.0) -> trimesh.Trimesh:
-    """A slab whose top face is the plane y = 0."""
-    m = trimesh.creation.box((size, 0.2, size))
-    m.apply_translation([0, -0.1, 0])
-    return m
-
-
-def ball(radius: float, centre, subdivisions: int = 2) -> trimesh.Trimesh:
-    m = trimesh.creation.icosphere(subdivisions, radius)
-    m.apply_translation(centre)
-    return m
-
-
-def write_recipe(folder, name: str, split: str, meshes: dict) -> Path:
-    """A user recipe `<name>.toml` in `folder` listing mesh files written from trimesh meshes."""
-    folder = Path(folder)
-    lines = [f'name = "{name}"', f'split = "{split}"']
-    for filename, mesh in meshes.items():
-        mesh.export(folder / filename)
-        lines += ["[[mesh]]", f'path = "{filename}"']
-    path = folder / f"{name}.toml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def tiny(scenes, effect: str, **overrides):
-    """A RenderConfig for tests: one 16 x 16 train view at 2 spp of `scenes`, no val or test."""
-    from dsgen.pipeline.plan import RenderConfig
-
-    scenes = tuple(map(str, scenes)) if isinstance(scenes, list | tuple) else (str(scenes),)
-    base = {"views": 1, "test_views": 0, "val_fraction": 0.0, "res": 16, "spp": 2}
-    return RenderConfig(effect=effect, scenes=scenes, **{**base, **overrides})
-
-
-def ply_shapes(folder, objects, colours) -> dict:
-    """Mitsuba shape dicts of dsgen objects as PLY files with diffuse BSDFs, for cross-checks
-    against Mitsuba's own integrators."""
-    shapes = {}
-    for o, c in zip(objects, colours, strict=True):
-        path = Path(folder) / f"{o.name}.ply"
-        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
-        shapes[o.name] = {
-            "type": "ply",
-            "filename": str(path),
-            "face_normals": True,
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
-        }
-    return shapes

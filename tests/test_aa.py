@@ -8,7 +8,7 @@ import trimesh
 from dsgen.camera import Camera, look_at
 from dsgen.effects.aa import AAParams, make_renderer
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
-from tests.conftest import view_context
+from tests.helpers import view_context
 
 
 def clipped_area(corners: np.ndarray, n: np.ndarray, c: float) -> float:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dsgen.camera import Camera, look_at
-from tests.conftest import floor_and_wall, open_plane
+from tests.helpers import floor_and_wall, open_plane, ply_shapes
 
 
 def ao_closed_form(d: float, radius: float, weighting: str) -> float:
@@ -110,17 +110,7 @@ def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
     from dsgen.render.sensor import sensor_dict
 
     scene_objects = floor_and_wall(0.4).objects
-    shapes = {}
-    for o in scene_objects:
-        import trimesh
-
-        path = tmp_path / f"{o.name}.ply"
-        trimesh.Trimesh(o.vertices, o.faces, process=False).export(path)
-        shapes[o.name] = {
-            "type": "ply",
-            "filename": str(path),
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 1.0}},
-        }
+    shapes = ply_shapes(tmp_path, scene_objects, [1.0] * len(scene_objects))
     scene = mi.load_dict(
         {
             "type": "scene",

@@ -9,7 +9,7 @@ import trimesh
 from dsgen.camera import Camera, look_at, project
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.scene.recipe import builtin_recipes
-from tests.conftest import box, floor_and_wall
+from tests.helpers import box, floor_and_wall
 
 GREY = Material((0.5, 0.5, 0.5), (0.0, 0.0, 0.0), 1.0)
 

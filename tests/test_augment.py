@@ -18,11 +18,10 @@ import trimesh
 from dsgen import augment
 from dsgen.camera import Camera, look_at, project
 from dsgen.effects import EFFECTS
-from dsgen.pipeline.plan import RenderConfig
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
-from dsgen.storage.shards import read_samples
-from tests.conftest import ball, box, ground, tiny, view_context, write_recipe
+from dsgen.storage.shards import read_samples, sha256
+from tests.helpers import ball, box, ground, tiny, view_context, write_recipe
 
 
 @pytest.fixture(scope="module")
@@ -212,10 +211,7 @@ def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
     from dsgen.datasets import augment_dataset
     from dsgen.pipeline.run import render_dataset
 
-    cfg = RenderConfig(
-        effect="ibl", scenes=(str(recipe),), views=1, test_views=0, val_fraction=0.0, res=16, spp=2
-    )
-    render_dataset(cfg, tmp_path / "ibl", show_progress=False)
+    render_dataset(tiny(recipe, "ibl"), tmp_path / "ibl", show_progress=False)
     with pytest.raises(ValueError, match="bakes a fixed environment map: flips"):
         augment_dataset(tmp_path / "ibl", show_progress=False)
     meta = augment_dataset(
@@ -276,7 +272,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
     from dsgen.cli import app
     from dsgen.datasets import verify
     from dsgen.storage import exr, manifest
-    from dsgen.storage.shards import ShardWriter, sha256
+    from dsgen.storage.shards import ShardWriter
 
     dataset_with_shards(recipe, tmp_path / "ok", views=4)
     assert verify(tmp_path / "ok", show_progress=False) == []
@@ -348,7 +344,38 @@ def test_stats_and_merge(recipe, tmp_path, mi):
     render_dataset(cfg, tmp_path / "y", show_progress=False)
     with pytest.raises(ValueError, match="sample key"):
         merge([tmp_path / "x", tmp_path / "y"], tmp_path / "xy")  # same scene, same view keys
-    cfg = RenderConfig(effect="dof", scenes=(str(recipe),), views=2, test_views=0, res=24, spp=2)
-    render_dataset(cfg, tmp_path / "d", show_progress=False)
+    render_dataset(tiny(recipe, "dof", views=2, res=24), tmp_path / "d", show_progress=False)
     with pytest.raises(ValueError, match="its effect 'dof' differs"):
         merge([tmp_path / "x", tmp_path / "d"], tmp_path / "xd")
+
+
+def test_merge_of_two_scenes_copies_every_shard_and_verifies(recipe, tmp_path, mi):
+    """The success path: two data sets of one effect and layout but different scenes merge into
+    one whose shards are the inputs' bytes, whose counts and scenes are the sums, and which
+    `verify` finds healthy."""
+    from dsgen.datasets import merge, verify
+    from dsgen.pipeline.run import render_dataset
+    from dsgen.storage import manifest
+
+    dataset_with_shards(recipe, tmp_path / "x", views=4)
+    other = write_recipe(
+        tmp_path, "other", "train", {"g.obj": ground(), "b.ply": ball(0.5, [0, 0.5, 0])}
+    )
+    cfg = tiny(other, "ao", views=4, val_fraction=0.25, res=24, shard_size=2)
+    render_dataset(cfg, tmp_path / "y", show_progress=False)
+    meta = merge([tmp_path / "x", tmp_path / "y"], tmp_path / "xy")
+    x, y = manifest.read(tmp_path / "x"), manifest.read(tmp_path / "y")
+    assert meta["samples"] == {s: x["samples"][s] + y["samples"][s] for s in x["samples"]}
+    assert meta["scenes"]["train"] == ["aug", "other"] and meta["scenes"]["val"] == ["aug", "other"]
+    assert len(meta["shards"]) == len(x["shards"]) + len(y["shards"])
+    sources = {e["sha256"]: e for m in (x, y) for e in m["shards"]}
+    for entry in meta["shards"]:
+        assert entry["sha256"] in sources
+        assert sha256(tmp_path / "xy" / entry["path"]) == entry["sha256"]
+        assert entry["samples"] == sources[entry["sha256"]]["samples"]
+    keys = [k for e in meta["shards"] for k, _ in read_samples(tmp_path / "xy" / e["path"])]
+    assert len(keys) == len(set(keys)) == sum(meta["samples"].values())
+    assert [m["path"] for m in meta["merged_from"]] == [
+        str((tmp_path / n).resolve()) for n in ("x", "y")
+    ]
+    assert verify(tmp_path / "xy", show_progress=False) == []

@@ -13,7 +13,7 @@ from dsgen.baselines import fxaa, sss
 from dsgen.baselines.base import Frame
 from dsgen.camera import Camera, look_at
 from dsgen.effects import burley
-from tests.conftest import view_context
+from tests.helpers import view_context
 from tests.screen import planes_frame
 
 ALBEDO = sss.SeparableSSSParams().albedo

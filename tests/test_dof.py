@@ -9,7 +9,7 @@ from dsgen.camera import Camera, look_at
 from dsgen.effects.base import Range
 from dsgen.effects.dof import DoFParams, make_renderer
 from dsgen.scene.model import Material, PointLight, Scene
-from tests.conftest import box, ply_shapes, view_context
+from tests.helpers import box, ply_shapes, view_context
 
 WHITE = Material((0.9, 0.9, 0.9), (0.0, 0.0, 0.0), 1.0)
 BLACK = Material((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0)

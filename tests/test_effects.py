@@ -17,7 +17,7 @@ from dsgen.effects import EFFECTS, get_effect
 from dsgen.effects.base import Range, make_params
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage.shards import read_samples
-from tests.conftest import ball, ground, tiny, write_recipe
+from tests.helpers import ball, ground, tiny, write_recipe
 
 
 @pytest.fixture(scope="module")

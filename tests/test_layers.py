@@ -100,3 +100,17 @@ def test_the_graph_sees_function_level_imports():
     graph = imports()
     assert "dsgen.render.integrators.ao" in graph["dsgen.effects.ao"]
     assert [a for a, targets in graph.items() if "dsgen.cli" in targets] == ["dsgen.__main__"]
+
+
+def test_only_the_renderer_imports_mitsuba_and_drjit_at_module_level():
+    """What the README's Layout says: module-level imports of mitsuba or drjit are in render/
+    alone; everything else (effects, backend, mesh import) imports them inside functions."""
+    found = []
+    for path in ROOT.rglob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            if any(n.split(".")[0] in ("mitsuba", "drjit") for n in names):
+                found.append(module_name(path))
+    assert found and all(m.startswith("dsgen.render.") for m in found), sorted(set(found))

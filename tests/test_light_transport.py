@@ -9,7 +9,7 @@ import trimesh
 from dsgen.camera import Camera, look_at
 from dsgen.scene import envmaps
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
-from tests.conftest import box, floor_and_wall, ply_shapes, view_context
+from tests.helpers import box, floor_and_wall, ply_shapes, view_context
 
 
 def random_dirs(rng, n, up=None):
@@ -20,10 +20,12 @@ def random_dirs(rng, n, up=None):
     return v
 
 
-def hit_of(mi, rdiff, rspec, rgloss, n):
-    from dsgen.render.materials import Hit
+def material_of(mi, rdiff, rspec, rgloss, n):
+    from dsgen.render.materials import SurfaceMaterial
 
-    return Hit(mi.Color3f(*rdiff), mi.Color3f(*rspec), mi.Float(rgloss), mi.Color3f(0.0))
+    return SurfaceMaterial(
+        mi.Color3f(*rdiff), mi.Color3f(*rspec), mi.Float(rgloss), mi.Color3f(0.0)
+    )
 
 
 def vec(mi, a):
@@ -37,7 +39,7 @@ def test_phong_is_reciprocal_and_loses_energy_in_a_white_furnace(mi, rgloss):
     rng = np.random.default_rng(0)
     up = np.array([0.0, 0.0, 1.0])
     k = 1 << 18
-    hit = hit_of(mi, (0.4, 0.4, 0.4), (0.6, 0.6, 0.6), rgloss, k)
+    hit = material_of(mi, (0.4, 0.4, 0.4), (0.6, 0.6, 0.6), rgloss, k)
     n = mi.Vector3f(0, 0, 1)
     a, b = vec(mi, random_dirs(rng, k, up)), vec(mi, random_dirs(rng, k, up))
     fab, _ = phong(hit, n, a, b)
@@ -56,7 +58,7 @@ def test_phong_sampling_density_matches_its_pdf(mi):
     from dsgen.render.shading import phong_pdf, phong_sample
 
     k = 1 << 20
-    hit = hit_of(mi, (0.3, 0.3, 0.3), (0.5, 0.5, 0.5), 30.0, k)
+    hit = material_of(mi, (0.3, 0.3, 0.3), (0.5, 0.5, 0.5), 30.0, k)
     n = mi.Vector3f(0, 0, 1)
     wo = mi.Vector3f(0.5, 0.0, float(np.sqrt(0.75)))
     sampler = mi.load_dict({"type": "independent"})

@@ -8,7 +8,7 @@ from dsgen.camera import Camera, look_at
 from dsgen.effects import ao, multi
 from dsgen.effects.base import Range
 from dsgen.scene.model import Material, PointLight
-from tests.conftest import floor_and_wall, view_context
+from tests.helpers import floor_and_wall, view_context
 
 
 def test_closed_aperture_gives_the_ao_shaded_image(mi):

@@ -33,7 +33,7 @@ from dsgen.storage.shards import (
     remove_stale,
     sha256,
 )
-from tests.conftest import ball, ground, write_recipe
+from tests.helpers import ball, ground, write_recipe
 
 TINY = ("--views", "4", "--test-views", "2", "--val-fraction", "0.25", "--res", "16")
 TINY += ("--spp", "2", "--test-spp", "2", "--shard-size", "2")

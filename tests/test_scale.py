@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from dsgen.pipeline.plan import RenderConfig
-from tests.conftest import ball, ground, write_recipe
+from tests.helpers import ball, ground, tiny, write_recipe
 
 VIEWS = 8
 
@@ -163,16 +163,7 @@ def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_pat
 def test_ddp_training_on_two_cpu_processes(recipe, tmp_path, mi):
     from dsgen.pipeline.run import render_dataset
 
-    cfg = RenderConfig(
-        effect="ao",
-        scenes=(str(recipe),),
-        views=6,
-        test_views=0,
-        val_fraction=0.0,
-        res=16,
-        spp=2,
-        shard_size=1,
-    )
+    cfg = tiny(recipe, "ao", views=6, shard_size=1)
     render_dataset(cfg, tmp_path / "ds", show_progress=False)
     torchrun = Path(sys.executable).with_name("torchrun")
     cmd = [

@@ -15,7 +15,7 @@ from dsgen.loader import ShardDataset, examples
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 from dsgen.train import TrainConfig, load_model, train
-from tests.conftest import ball, ground, tiny, write_recipe
+from tests.helpers import ball, ground, tiny, write_recipe
 
 
 @pytest.fixture(scope="module")

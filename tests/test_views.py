@@ -8,7 +8,7 @@ import pytest
 from dsgen.camera import Camera, look_at, project
 from dsgen.seeds import view_rng
 from dsgen.views import SurfaceSampler, ViewConfig, sample_material, sample_view
-from tests.conftest import floor_and_wall
+from tests.helpers import floor_and_wall
 
 
 class FakeProbe:
@@ -100,6 +100,41 @@ def test_cameras_look_at_the_scene_from_inside_its_box():
         lo, hi = scene.bounds
         assert np.all(v.camera.origin >= lo) and np.all(v.camera.origin <= hi)
         assert v.camera.fov_deg == 50.0
+
+
+class RecordingTargets(SurfaceSampler):
+    """The scene's surface sampler, keeping every point it gave out."""
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        self.given = []
+
+    def sample(self, rng):
+        self.given.append(super().sample(rng))
+        return self.given[-1]
+
+
+def test_cameras_look_at_a_surface_point_through_the_image_centre():
+    """Where a sampled camera looks: its last sampled surface point is in front of it on the
+    optical axis, projects to the principal point, lies on a face of one of the scene's boxes,
+    and the view is never steeper than the sampler allows."""
+    scene = floor_and_wall(1.0)
+    for i in range(20):
+        targets = RecordingTargets(scene)
+        v = sample_view(scene, i, 0, ViewConfig(), always_fine, targets)
+        target = targets.given[-1]
+        to_world = v.camera.to_world
+        Ps = to_world[:3, :3].T @ (target - to_world[:3, 3])
+        assert Ps[2] > 0.5 and np.allclose(Ps[:2], 0, atol=1e-9 * Ps[2])
+        centre = project(v.camera.K, Ps)
+        assert np.allclose(centre, [v.camera.width / 2, v.camera.height / 2])
+        boxes = [(o.vertices.min(0), o.vertices.max(0)) for o in scene.objects]
+        assert any(
+            np.all((lo - 1e-9 <= target) & (target <= hi + 1e-9))
+            and np.any(np.isclose(target, lo) | np.isclose(target, hi))
+            for lo, hi in boxes
+        ), target
+        assert abs(to_world[1, 2]) <= 0.95 + 1e-12  # the axis's vertical component
 
 
 def test_sampled_materials_conserve_energy():

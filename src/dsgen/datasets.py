@@ -302,6 +302,40 @@ def check_sample(arrays: dict[str, np.ndarray], reference: np.ndarray, ref_name:
     return out
 
 
+class ChannelStats:
+    """Running min, mean, max and NaN/Inf count of one EXR channel, and a random pick of its
+    values for percentiles."""
+
+    def __init__(self):
+        self.min, self.max, self.sum, self.n, self.nonfinite = np.inf, -np.inf, 0.0, 0, 0
+        self.picked: list[np.ndarray] = []
+
+    def add(self, values: np.ndarray, every: np.ndarray, pixels: int, rng) -> None:
+        """`values`: the channel where it counts (surface pixels); `every`: all its pixels."""
+        self.nonfinite += int((~np.isfinite(every)).sum())
+        v = values[np.isfinite(values)]
+        if v.size == 0:
+            return
+        self.min, self.max = min(self.min, float(v.min())), max(self.max, float(v.max()))
+        self.sum += float(v.sum(dtype=np.float64))
+        self.n += v.size
+        self.picked.append(rng.choice(v, min(pixels, v.size), replace=False))
+
+    def summary(self) -> dict:
+        picked = np.concatenate(self.picked) if self.picked else np.full(1, np.nan)
+        p1, p50, p99 = np.percentile(picked, [1, 50, 99])
+        nan = float("nan")
+        return {
+            "min": self.min if self.n else nan,
+            "mean": self.sum / self.n if self.n else nan,
+            "max": self.max if self.n else nan,
+            "p1": float(p1),
+            "p50": float(p50),
+            "p99": float(p99),
+            "nonfinite": self.nonfinite,
+        }
+
+
 def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     """Per split, per EXR channel: min, mean, max and 1/50/99 % percentiles over the finite
     values of surface pixels (the reference over all pixels), and the count of NaN/Inf values
@@ -311,50 +345,25 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     manifest.check_shards(ds, meta)
     attrs, ref = _layout(meta)
     rng = np.random.default_rng(0)
-    acc: dict[str, dict[str, dict]] = {}
+    acc: dict[str, dict[str, ChannelStats]] = {}
     progress, bar = _progress(sum(meta["samples"].values()), "stats", show_progress)
     with progress:
         for shard, key, members in iter_samples(ds, meta):
-            split = shard.split("/")[0]
             progress.advance(bar)
             arrays, reference, _ = decode_sample(members, f"{shard}: sample {key!r}")
+            split = acc.setdefault(shard.split("/")[0], {})
             mask = arrays["mask"][..., 0] > 0
             for b in [*attrs, ref]:
-                a = reference if b.name == ref.name else arrays[b.name]
+                a = reference if b is ref else arrays[b.name]
                 values = a.reshape(-1, b.channels) if b is ref else a[mask]
                 for c, channel in enumerate(b.exr_channels):
-                    v = values[:, c]
-                    s = acc.setdefault(split, {}).setdefault(
-                        channel,
-                        {"min": np.inf, "max": -np.inf, "sum": 0.0, "n": 0, "bad": 0, "pick": []},
+                    split.setdefault(channel, ChannelStats()).add(
+                        values[:, c], a[..., c], pixels, rng
                     )
-                    s["bad"] += int((~np.isfinite(a[..., c])).sum())  # every pixel
-                    v = v[np.isfinite(v)]
-                    if v.size == 0:
-                        continue
-                    s["min"], s["max"] = (
-                        min(s["min"], float(v.min())),
-                        max(s["max"], float(v.max())),
-                    )
-                    s["sum"] += float(v.sum(dtype=np.float64))
-                    s["n"] += v.size
-                    s["pick"].append(rng.choice(v, min(pixels, v.size), replace=False))
-    out = {}
-    for split, channels in acc.items():
-        out[split] = {}
-        for channel, s in channels.items():
-            picked = np.concatenate(s["pick"]) if s["pick"] else np.full(1, np.nan)
-            p1, p50, p99 = np.percentile(picked, [1, 50, 99])
-            out[split][channel] = {
-                "min": s["min"] if s["n"] else float("nan"),
-                "mean": s["sum"] / s["n"] if s["n"] else float("nan"),
-                "max": s["max"] if s["n"] else float("nan"),
-                "p1": float(p1),
-                "p50": float(p50),
-                "p99": float(p99),
-                "nonfinite": s["bad"],
-            }
-    return out
+    return {
+        split: {channel: s.summary() for channel, s in channels.items()}
+        for split, channels in acc.items()
+    }
 
 
 def merge(inputs: list[Path], out: Path) -> dict:

@@ -13,7 +13,7 @@ from dsgen.scene.model import Material
 
 
 @dataclass
-class Hit:
+class SurfaceMaterial:
     """Material parameters at a batch of surface points (drjit arrays)."""
 
     rdiff: mi.Color3f
@@ -75,7 +75,9 @@ class MaterialTable:
         table.origins = origins
         return table
 
-    def lookup(self, obj: mi.UInt32, p: mi.Point3f, n: mi.Normal3f, active: mi.Bool) -> Hit:
+    def lookup(
+        self, obj: mi.UInt32, p: mi.Point3f, n: mi.Normal3f, active: mi.Bool
+    ) -> SurfaceMaterial:
         """Material at surface points `p` with geometric normals `n` on objects `obj`."""
         rdiff = dr.gather(mi.Color3f, self.rdiff, obj, active)
         layer = dr.gather(mi.Float, self.texture, obj, active)
@@ -83,7 +85,7 @@ class MaterialTable:
         origin = dr.gather(mi.Point3f, self.origins, obj, textured)
         uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
         rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv, textured), rdiff)
-        return Hit(
+        return SurfaceMaterial(
             rdiff,
             dr.gather(mi.Color3f, self.rspec, obj, active),
             dr.gather(mi.Float, self.rgloss, obj, active),

@@ -13,10 +13,12 @@ import mitsuba as mi
 
 from dsgen.render import jit
 from dsgen.render.geometry import RenderScene
-from dsgen.render.materials import Hit, MaterialTable
+from dsgen.render.materials import MaterialTable, SurfaceMaterial
 from dsgen.scene.model import PointLight
 
-Extra = Callable[[mi.SurfaceInteraction3f, mi.Vector3f, Hit, mi.Sampler, mi.Bool], mi.Color3f]
+Extra = Callable[
+    [mi.SurfaceInteraction3f, mi.Vector3f, SurfaceMaterial, mi.Sampler, mi.Bool], mi.Color3f
+]
 """A term an effect adds to the direct light at the first hit: (si, n, material, sampler, hit)."""
 
 
@@ -39,13 +41,13 @@ def mis_weight(pdf_own: mi.Float, pdf_other: mi.Float) -> mi.Float:
 
 
 def phong(
-    hit: Hit, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f
+    mat: SurfaceMaterial, n: mi.Vector3f, wi: mi.Vector3f, wo: mi.Vector3f
 ) -> tuple[mi.Color3f, mi.Color3f]:
     """(full, diffuse-only) BRDF values for unit normal n, unit light dir wi, unit view dir wo."""
     r = reflect(wi, n)
-    lobe = dr.power(dr.maximum(dr.dot(r, wo), 0.0), hit.rgloss)
-    diffuse = hit.rdiff * dr.inv_pi
-    return diffuse + hit.rspec * (hit.rgloss + 2) * (0.5 * dr.inv_pi) * lobe, diffuse
+    lobe = dr.power(dr.maximum(dr.dot(r, wo), 0.0), mat.rgloss)
+    diffuse = mat.rdiff * dr.inv_pi
+    return diffuse + mat.rspec * (mat.rgloss + 2) * (0.5 * dr.inv_pi) * lobe, diffuse
 
 
 def direct_light(
@@ -53,7 +55,7 @@ def direct_light(
     si: mi.SurfaceInteraction3f,
     n: mi.Vector3f,
     wo: mi.Vector3f,
-    hit: Hit,
+    mat: SurfaceMaterial,
     light_pos: mi.Point3f,
     intensity: mi.Color3f,
     active: mi.Bool,
@@ -66,7 +68,7 @@ def direct_light(
     lit = active & (cos > 0)
     # Shadow rays towards one point are coherent too; Embree's coherent mode is ~5x faster.
     lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), True, lit)
-    f, fd = phong(hit, n, wi, wo)
+    f, fd = phong(mat, n, wi, wo)
     scale = cos / dist2 * intensity
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
 
@@ -93,30 +95,32 @@ def reflect(w: mi.Vector3f, n: mi.Vector3f) -> mi.Vector3f:
     return 2 * dr.dot(n, w) * n - w
 
 
-def diffuse_share(hit: Hit) -> mi.Float:
+def diffuse_share(mat: SurfaceMaterial) -> mi.Float:
     """Chance of sampling the diffuse lobe: its share of the mean albedo (1 without specular)."""
-    d, s = dr.mean(hit.rdiff), dr.mean(hit.rspec)
+    d, s = dr.mean(mat.rdiff), dr.mean(mat.rspec)
     return dr.select(d + s > 0, d / (d + s), 1.0)
 
 
-def phong_sample(hit: Hit, n: mi.Vector3f, wo: mi.Vector3f, u: mi.Float, u2: mi.Point2f):
+def phong_sample(
+    mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, u: mi.Float, u2: mi.Point2f
+):
     """A direction wi from the lobe mixture: cosine around n, or cos^n around the mirror of wo."""
     lobe = mi.Frame3f(reflect(wo, n))
-    cos_a = dr.power(u2.x, 1.0 / (hit.rgloss + 1))
+    cos_a = dr.power(u2.x, 1.0 / (mat.rgloss + 1))
     sin_a = dr.safe_sqrt(1 - cos_a * cos_a)
     s, c = dr.sincos(dr.two_pi * u2.y)
     specular = lobe.to_world(mi.Vector3f(sin_a * c, sin_a * s, cos_a))
     diffuse = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(u2))
-    return dr.select(u < diffuse_share(hit), diffuse, specular)
+    return dr.select(u < diffuse_share(mat), diffuse, specular)
 
 
-def phong_pdf(hit: Hit, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f) -> mi.Float:
+def phong_pdf(mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f) -> mi.Float:
     """Solid-angle density of `phong_sample` giving wi; 0 below the surface."""
-    pd = diffuse_share(hit)
+    pd = diffuse_share(mat)
     cos = dr.dot(n, wi)
     spec = (
-        (hit.rgloss + 1)
+        (mat.rgloss + 1)
         * (0.5 * dr.inv_pi)
-        * dr.power(dr.maximum(dr.dot(reflect(wo, n), wi), 0.0), hit.rgloss)
+        * dr.power(dr.maximum(dr.dot(reflect(wo, n), wi), 0.0), mat.rgloss)
     )
     return dr.select(cos > 0, pd * cos * dr.inv_pi + (1 - pd) * spec, 0.0)

@@ -87,13 +87,7 @@ def _material(d: dict, where: str) -> Material:
 def parse(path: Path) -> Recipe:
     """Read and validate one recipe file (no meshes are loaded yet)."""
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise SceneError(f"cannot read scene recipe '{path}': {e}") from None
-    allowed = {"name", "split", "generator", "seed", "mesh", "camera", "light", "up_axis"}
-    if unknown := set(d) - allowed:
-        raise SceneError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(allowed)}")
+    d = _read(path)
     split = d.get("split", "test")
     if split not in SCENE_SPLITS:
         raise SceneError(f"{path}: split must be one of {SCENE_SPLITS}, got {split!r}")
@@ -102,41 +96,60 @@ def parse(path: Path) -> Recipe:
         raise SceneError(f"{path}: up_axis must be 'y' or 'z', got {up_axis!r}")
     if ("generator" in d) == ("mesh" in d):
         raise SceneError(f"{path}: a recipe needs exactly one of 'generator' or [[mesh]] entries")
-    meshes = []
-    for i, m in enumerate(d.get("mesh", [])):
-        if "path" not in m:
-            raise SceneError(f"{path}: mesh {i} has no 'path'")
-        mat = _material(m["material"], f"{path}: mesh {i} material") if "material" in m else None
-        meshes.append(MeshEntry(path.parent / m["path"], mat))
-    cameras = []
-    for i, c in enumerate(d.get("camera", [])):
-        fov = c.get("fov", 50.0)
-        if not isinstance(fov, int | float) or not 0 < fov < 180:
-            raise SceneError(f"{path}: camera {i} fov must be in (0, 180) degrees, got {fov!r}")
-        cameras.append(
-            CameraSpec(
-                _vec3(c.get("origin"), f"camera {i} origin"),
-                _vec3(c.get("target"), f"camera {i} target"),
-                _vec3(c.get("up", [0.0, 1.0, 0.0] if up_axis == "y" else [0.0, 0.0, 1.0]), "up"),
-                float(fov),
-            )
-        )
-    light = None
-    if "light" in d:
-        light = PointLight(
-            _vec3(d["light"].get("position"), "light position"),
-            _vec3(d["light"].get("intensity", [20.0, 20.0, 20.0]), "light intensity"),
-        )
     return Recipe(
         name=d.get("name", path.stem),
         split=split,
         path=path,
         generator=d.get("generator"),
         seed=int(d.get("seed", 0)),
-        meshes=meshes,
-        cameras=cameras,
-        light=light,
+        meshes=[_mesh(m, path, i) for i, m in enumerate(d.get("mesh", []))],
+        cameras=[_camera(c, path, i, up_axis) for i, c in enumerate(d.get("camera", []))],
+        light=_light(d["light"], path) if "light" in d else None,
         up_axis=up_axis,
+    )
+
+
+RECIPE_KEYS = ("name", "split", "generator", "seed", "mesh", "camera", "light", "up_axis")
+
+
+def _read(path: Path) -> dict:
+    """The recipe's TOML table, its top-level keys checked."""
+    try:
+        d = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise SceneError(f"cannot read scene recipe '{path}': {e}") from None
+    if unknown := set(d) - set(RECIPE_KEYS):
+        raise SceneError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(RECIPE_KEYS)}")
+    return d
+
+
+def _mesh(m: dict, path: Path, i: int) -> MeshEntry:
+    """A [[mesh]] entry; its path is relative to the recipe's folder."""
+    if "path" not in m:
+        raise SceneError(f"{path}: mesh {i} has no 'path'")
+    mat = _material(m["material"], f"{path}: mesh {i} material") if "material" in m else None
+    return MeshEntry(path.parent / m["path"], mat)
+
+
+def _camera(c: dict, path: Path, i: int, up_axis: str) -> CameraSpec:
+    """A [[camera]] entry, in the recipe's axes (load turns it to world space)."""
+    fov = c.get("fov", 50.0)
+    if not isinstance(fov, int | float) or not 0 < fov < 180:
+        raise SceneError(f"{path}: camera {i} fov must be in (0, 180) degrees, got {fov!r}")
+    up = c.get("up", [0.0, 1.0, 0.0] if up_axis == "y" else [0.0, 0.0, 1.0])
+    return CameraSpec(
+        _vec3(c.get("origin"), f"{path}: camera {i} origin"),
+        _vec3(c.get("target"), f"{path}: camera {i} target"),
+        _vec3(up, f"{path}: camera {i} up"),
+        float(fov),
+    )
+
+
+def _light(d: dict, path: Path) -> PointLight:
+    """The [light] table: a point light's position and intensity."""
+    return PointLight(
+        _vec3(d.get("position"), f"{path}: light position"),
+        _vec3(d.get("intensity", [20.0, 20.0, 20.0]), f"{path}: light intensity"),
     )
 
 
