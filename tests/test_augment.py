@@ -335,7 +335,7 @@ def test_stats_and_merge(recipe, tmp_path, mi):
     dataset_with_shards(recipe, tmp_path / "x", views=4)
     table = stats(tmp_path / "x", show_progress=False)
     assert table["train"]["Ps.Z"]["min"] > 0 and table["train"]["mask"]["min"] == 1.0
-    assert table["train"]["AO"]["min"] >= 0 and table["train"]["AO"]["max"] <= 1
+    assert table["train"]["Y"]["min"] >= 0 and table["train"]["Y"]["max"] <= 1  # AO
     s = table["train"]["Ns.X"]
     assert s["min"] <= s["p1"] <= s["p50"] <= s["p99"] <= s["max"]
     with pytest.raises(ValueError, match="sample key 'aug-000000' is in both"):

@@ -261,6 +261,20 @@ def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder."
     typer.echo(f"{dataset}: ok")
 
 
+@app.command("upgrade")
+@errors
+def upgrade_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.")]):
+    """Convert a data set written by an older dsgen to this format, in place and losslessly."""
+    from dsgen.storage.manifest import FORMAT
+    from dsgen.upgrade import upgrade
+
+    found, converted = upgrade(dataset)
+    if found == FORMAT:
+        typer.echo(f"{dataset}: in format {FORMAT} already; nothing to do")
+    else:
+        typer.echo(f"{dataset}: format {found} -> {FORMAT}, {converted} shards converted")
+
+
 @app.command("stats")
 @errors
 def stats_cmd(

@@ -24,25 +24,34 @@ def sample_key(scene: str, view: int) -> str:
     return f"{scene}-{view:06d}"
 
 
+IDENTITY = {"transform": "id", "world_mirror": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}
+"""A base image's `augmentation`: every sample json has the keys an augmented one has."""
+
+
 def provenance(
     view: dict,
     *,
+    key: str,
     split: str,
     spp: int,
     seed: int,
     effect: str,
     effect_params: dict,
     effect_view: dict,
-    scene_source: str,
+    recipe: dict,
     buffers: list[Buffer],
     reference: Buffer,
     variant: str,
 ) -> dict:
     """A rendered sample's json: the view (`View.to_json`: scene, index, camera, light,
-    materials, seeds), where it comes from and how it was rendered; the one place it is built."""
+    materials, seeds), where it comes from (the recipe by name, path and sha256) and how it was
+    rendered; the one place it is built. Base images carry the augmented samples' keys too
+    (`augmentation` the identity, `source` their own key), so every sample has the same keys."""
     return {
         **view,
-        "scene_source": scene_source,
+        "recipe": recipe,
+        "augmentation": IDENTITY,
+        "source": key,
         "split": split,
         "seed": seed,
         "effect": effect,

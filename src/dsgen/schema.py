@@ -12,6 +12,9 @@ SPLITS = ("train", "val", "test")
 
 _XYZ = ("X", "Y", "Z")
 _RGB = ("R", "G", "B")
+"""Component letters keep their EXR meaning: R G B for colours, X Y Z for vectors, A for alpha
+alone; a buffer that is neither uses words (F.dir, F.len), and no one-channel buffer is named
+by a colour letter (B's channel is B.coc)."""
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,10 @@ class Buffer:
     """What verify requires of it on surface pixels (`datasets.check_sample`): 'unit' (length
     1), 'positive', 'binary' (0 or 1, every pixel), 'unit-interval' ([0, 1], every pixel),
     'non-negative' (every pixel) or 'any'; every buffer must be finite."""
+    layer: bool = True
+    """EXR channels are `<name>.<suffix>` (a layer; one-channel buffers: the name alone); False:
+    the suffixes are the channel names (references: top-level R, G, B or Y, which every EXR
+    reader shows as the image)."""
 
     @property
     def colour(self) -> bool:
@@ -46,7 +53,10 @@ class Buffer:
 
     @property
     def exr_channels(self) -> list[str]:
-        """EXR channel names, e.g. ['Ps.X', 'Ps.Y', 'Ps.Z']; one-channel buffers use their name."""
+        """EXR channel names, e.g. ['Ps.X', 'Ps.Y', 'Ps.Z']; one-channel buffers use their name,
+        references their suffixes (['R', 'G', 'B'], ['Y'])."""
+        if not self.layer:
+            return list(self.suffixes)
         if self.suffixes == ("",):
             return [self.name]
         return [f"{self.name}.{s}" for s in self.suffixes]
@@ -75,7 +85,7 @@ ATTRIBUTES: dict[str, Buffer] = {
             display="min-max",
         ),
         Buffer(
-            "B", ("",), "scalar", "CoC radius in pixels of a point at infinity", "effect",
+            "B", ("coc",), "scalar", "CoC radius in pixels of a point at infinity", "effect",
             display="coc-radius",
         ),
         Buffer(
@@ -99,7 +109,8 @@ ATTRIBUTES: dict[str, Buffer] = {
         ),
         Buffer("Ldiff", _RGB, "radiance", "diffuse-only direct light", display="tonemap"),
         Buffer(
-            "F", ("A", "R"), "image", "motion: direction in [0, pi) and length in pixels", "effect",
+            "F", ("dir", "len"), "image", "motion: direction in [0, pi) and length in pixels",
+            "effect",
             display="motion",
         ),
         Buffer(
@@ -112,12 +123,12 @@ REFERENCES: dict[str, Buffer] = {
     b.name: b
     for b in (
         Buffer(
-            "AO", ("",), "none", "ambient occlusion in [0, 1]; 1 on background", "effect",
-            valid="unit-interval",
+            "AO", ("Y",), "none", "ambient occlusion in [0, 1]; 1 on background", "effect",
+            valid="unit-interval", layer=False,
         ),
         Buffer(
             "RGB", _RGB, "radiance", "colour reference image", "effect", display="tonemap",
-            valid="non-negative",
+            valid="non-negative", layer=False,
         ),
     )
 }  # fmt: skip

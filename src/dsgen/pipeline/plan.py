@@ -18,6 +18,7 @@ from dsgen.effects.base import EffectSpec, make_params, params_to_json
 from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import Recipe, builtin_recipes, parse
 from dsgen.schema import REFERENCES, Buffer
+from dsgen.storage.manifest import FORMAT
 from dsgen.storage.shards import atomic_write
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -110,12 +111,6 @@ class RenderConfig:
         d = dataclasses.asdict(self)
         d["scenes"], d["texture_dirs"] = list(self.scenes), list(self.texture_dirs)
         return d
-
-    @staticmethod
-    def from_json(d: dict) -> RenderConfig:
-        d = dict(d)
-        d["scenes"], d["texture_dirs"] = tuple(d["scenes"]), tuple(d["texture_dirs"])
-        return RenderConfig(**d)
 
 
 BYTES_PER_PIXEL = 4096
@@ -252,6 +247,12 @@ def check_config(out: Path, cfg: RenderConfig) -> None:
         old = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"'{path}' is not valid JSON ({e})") from e
+    found = old.pop("format", 1)
+    if found != FORMAT:
+        raise ValueError(
+            f"'{out}' holds a render begun in dsgen's format {found}; finish it with the dsgen "
+            f"that began it and convert it with `dsgen upgrade {out}`, or choose another --out"
+        )
     old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
     if old != cfg.to_json():
         diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
@@ -268,4 +269,5 @@ def save_config(out: Path, cfg: RenderConfig) -> None:
     if path.exists():
         return
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, json.dumps(cfg.to_json(), indent=2))  # slices may start together
+    saved = {"format": FORMAT, **cfg.to_json()}
+    atomic_write(path, json.dumps(saved, indent=2))  # slices may start together

@@ -52,6 +52,7 @@ class TaskRenderer:
         self.render_seconds = 0.0
         """Seconds spent inside Mitsuba calls (probe rays, attribute pass, reference)."""
         self._scenes: dict[str, Scene] = {}
+        self._recipe_json: dict[str, dict] = {}
         self._loaded: tuple[str, RenderScene, SurfaceSampler] | None = None
 
     def load_scenes(self, names: set[str]) -> None:
@@ -73,6 +74,13 @@ class TaskRenderer:
             self._loaded = (name, RenderScene(scene), SurfaceSampler(scene))
         return self._loaded[1], self._loaded[2]
 
+    def recipe_json(self, name: str) -> dict:
+        """The sample json's `recipe` of a scene (its file hashed once)."""
+        if name not in self._recipe_json:
+            recipe = self.job.recipes[name]
+            self._recipe_json[name] = recipes.provenance(recipe.name, recipe.path)
+        return self._recipe_json[name]
+
     def render_view(self, task: Task, index: int) -> Sample:
         """View `index` of the task's scene, rendered with the task's spp."""
         rs, targets = self.scene(task.scene)
@@ -87,20 +95,21 @@ class TaskRenderer:
         attributes.update(out.attributes)
         t3 = time.perf_counter()
         self.render_seconds += t3 - t0
+        key = sample_key(task.scene, index)
         meta = provenance(
             view.to_json(),
+            key=key,
             split=task.split,
             spp=task.spp,
             seed=self.cfg.seed,
             effect=self.spec.name,
             effect_params=self.cfg.params,
             effect_view=out.params,
-            scene_source=rs.source.source,
+            recipe=self.recipe_json(task.scene),
             buffers=self.attrs,
             reference=self.ref,
             variant=self.variant,
         )
-        key = sample_key(task.scene, index)
         self.timings[key] = {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2}
         return Sample(key, attributes, out.reference, meta)
 

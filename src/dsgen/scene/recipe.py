@@ -6,6 +6,7 @@ dsgen's world space (+Y up, metres).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -151,6 +152,19 @@ def _light(d: dict, path: Path) -> PointLight:
         _vec3(d.get("position"), f"{path}: light position"),
         _vec3(d.get("intensity", [20.0, 20.0, 20.0]), f"{path}: light intensity"),
     )
+
+
+def provenance(name: str, path: Path) -> dict:
+    """How a sample names its recipe, the same on every machine: its name, its path relative to
+    the built-in scenes folder (a user's recipe: the path as given) and the file's sha256 (None
+    only for a data set upgraded from format 1 whose recipe file is gone)."""
+    path = Path(path)
+    try:
+        shown = path.resolve().relative_to(builtin_dir().resolve()).as_posix()
+    except ValueError:
+        shown = path.as_posix()
+    digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    return {"name": name, "path": shown, "sha256": digest}
 
 
 def _to_world(recipe: Recipe, points) -> tuple[float, float, float]:

@@ -10,6 +10,10 @@ from dsgen.schema import SPLITS, Buffer
 from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, sha256
 
 MANIFEST = "dataset.json"
+FORMAT = 2
+"""The on-disk format: 2 names EXR channels so every reader sees them right (references R, G, B
+or Y; motion F.dir, F.len; B.coc) and gives every sample json the same keys; 1 (no `format` key)
+is what dsgen wrote before, which `dsgen upgrade` converts."""
 REQUIRED = ("effect", "resolution", "spp", "attributes", "reference", "samples", "shards")
 SHARD_PATH = re.compile(rf"({'|'.join(SPLITS)})/[^/\\]+\.tar")
 """The only shard paths a manifest may list: inside the data set, one split folder deep."""
@@ -20,7 +24,8 @@ def per_split(entries: list[dict]) -> dict[str, int]:
     return {s: sum(e["samples"] for e in entries if e["path"].startswith(s + "/")) for s in SPLITS}
 
 
-def _write(out: Path, manifest: dict) -> None:
+def save(out: Path, manifest: dict) -> None:
+    """Write `manifest` as the dataset.json of `out`, atomically."""
     atomic_write(out / MANIFEST, json.dumps(manifest, indent=2))
 
 
@@ -51,6 +56,7 @@ def write(
         else:
             missing.append(rel)
     manifest = {
+        "format": FORMAT,
         "effect": config["effect"],
         "resolution": [config["res"], config["res"]],
         "spp": {
@@ -71,14 +77,14 @@ def write(
         "samples": per_split(entries),
         "shards": entries,
     }
-    _write(out, manifest)
+    save(out, manifest)
     return manifest
 
 
-def read(out: Path, strict: bool = True) -> dict:
-    """The manifest of a data set folder. A missing or unreadable manifest, a missing key or a
-    shard path outside the data set is one clear error; `strict=False` leaves the shard paths
-    to the caller (verify reports them)."""
+def read(out: Path, strict: bool = True, any_format: bool = False) -> dict:
+    """The manifest of a data set folder. A missing or unreadable manifest, a missing key, a
+    shard path outside the data set or another format than FORMAT (`any_format=True`: any) is
+    one clear error; `strict=False` leaves the shard paths to the caller (verify reports them)."""
     path = Path(out) / MANIFEST
     if not path.is_file():
         raise ValueError(f"'{out}' is not a dsgen data set (no {MANIFEST})")
@@ -94,7 +100,23 @@ def read(out: Path, strict: bool = True) -> dict:
             raise ValueError(f"'{path}': shard entry {entry!r} needs path, samples and sha256")
         if strict and not is_shard_path(entry["path"]):
             raise ValueError(f"'{path}': {bad_path(entry['path'])}")
+    if not any_format:
+        check_format(meta.get("format", 1), out)
     return meta
+
+
+def check_format(found, out: Path) -> None:
+    """Refuse a data set (or render) in another format than this dsgen's, saying what to do."""
+    if found == FORMAT:
+        return
+    if found == 1:
+        raise ValueError(
+            f"'{out}' is in dsgen's format 1 (EXR channels AO, RGB.R, F.A/F.R); convert it in "
+            f"place, losslessly, with: dsgen upgrade {out}"
+        )
+    raise ValueError(
+        f"'{out}' is in format {found!r}; this dsgen reads format {FORMAT}: use a newer dsgen"
+    )
 
 
 def is_shard_path(rel: str) -> bool:
@@ -131,9 +153,10 @@ def rewrite(out: Path, meta: dict, kept: list[dict], new: list[str]) -> dict:
         entries.append({"path": rel, "samples": count_samples(path), "sha256": sha256(path)})
     entries.sort(key=lambda e: (SPLITS.index(e["path"].split("/")[0]), e["path"]))
     meta = dict(meta)
+    meta["format"] = FORMAT
     meta["shards"] = entries
     meta["missing_shards"] = []
     meta["complete"] = True
     meta["samples"] = per_split(entries)
-    _write(out, meta)
+    save(out, meta)
     return meta

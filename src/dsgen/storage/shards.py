@@ -15,7 +15,7 @@ import socket
 import tarfile
 import uuid
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 TMP_SUFFIX = ".tmp"
@@ -93,11 +93,14 @@ class ShardWriter:
     An exception inside the `with` block removes the temporary file and leaves `path` untouched.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, before_rename: Callable[[Path], None] | None = None):
         self.path = Path(path)
         # Unique per writer: a retried or duplicated task never writes into another's file.
         self.tmp = owned_tmp(self.path)
         self.count = 0
+        self.before_rename = before_rename
+        """Called with the complete temporary file just before it is renamed into place (to
+        record its checksum first, say)."""
 
     def __enter__(self) -> ShardWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -116,6 +119,8 @@ class ShardWriter:
         try:
             self._tar.close()
             if exc_type is None:
+                if self.before_rename is not None:
+                    self.before_rename(self.tmp)
                 durable_replace(self.tmp, self.path)
         finally:
             self.tmp.unlink(missing_ok=True)  # gone after a rename; removed after a failure
