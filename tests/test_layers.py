@@ -11,7 +11,7 @@ import dsgen
 ROOT = Path(dsgen.__file__).parent
 
 LAYERS = [
-    ("dsgen.schema", "dsgen.camera", "dsgen.backend", "dsgen.seeds"),
+    ("dsgen.schema", "dsgen.camera", "dsgen.backend", "dsgen.seeds", "dsgen.progress"),
     ("dsgen.scene", "dsgen.storage"),
     (
         "dsgen.render.geometry",

@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from dsgen import augment
 from dsgen.effects import EFFECTS, get_effect
 from dsgen.pipeline import executors
+from dsgen.progress import Bar
 from dsgen.sample import Sample, nonfinite
 from dsgen.sample import decode as decode_sample
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
@@ -29,18 +29,6 @@ from dsgen.storage.shards import (
 )
 
 AUG_SUFFIX = "-aug"
-
-
-def _progress(total: int, label: str, show: bool) -> tuple[Progress, int]:
-    p = Progress(
-        TextColumn(f"[bold]{label}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("samples"),
-        TimeRemainingColumn(),
-        disable=not show,
-    )
-    return p, p.add_task(label, total=total)
 
 
 def _layout(meta: dict) -> tuple[list, object]:
@@ -124,15 +112,14 @@ def augment_dataset(
     if not in_place:
         write_marker(out, AUGMENT_MARKER, command)
     total = sum(counts[s] for s in shards) * len(todo)
-    progress, bar = _progress(total, "augment", show_progress)
-    with progress:
-        progress.update(bar, completed=total - sum(counts[rel] for rel, _ in jobs) * len(todo))
+    done = total - sum(counts[rel] for rel, _ in jobs) * len(todo)
+    with Bar("augment", total, "samples", done, show_progress) as bar:
         if executor == "ray":
             calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
-            executors.ray_map(augment_shard, calls, lambda n: progress.advance(bar, n), address)
+            executors.ray_map(augment_shard, calls, bar.advance, address)
         else:
             for rel, target in jobs:
-                progress.advance(bar, augment_shard(ds / rel, target, todo, meta))
+                bar.advance(augment_shard(ds / rel, target, todo, meta))
     remove_stale(out)  # left by an interrupted run
     if not in_place and (ds / "render.json").exists():
         atomic_write(out / "render.json", (ds / "render.json").read_bytes())
@@ -233,11 +220,10 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
     expected = sorted(c for b in attrs for c in b.exr_channels)
     size = tuple(meta["resolution"])[::-1]  # (width, height) -> (H, W); rotations swap them
     splits_of: dict[str, set[str]] = {}
-    progress, bar = _progress(sum(meta["samples"].values()), "verify", show_progress)
-    with progress:
+    with Bar("verify", sum(meta["samples"].values()), "samples", show=show_progress) as bar:
         for shard, key, members in iter_samples(ds, {**meta, "shards": readable}, problems):
             split = shard.split("/")[0]
-            progress.advance(bar)
+            bar.advance()
             try:
                 if sorted(exr.channel_list(members["attrs.exr"])) != expected:
                     problems.append(f"{key}: attribute channels differ from dataset.json")
@@ -346,10 +332,9 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     attrs, ref = _layout(meta)
     rng = np.random.default_rng(0)
     acc: dict[str, dict[str, ChannelStats]] = {}
-    progress, bar = _progress(sum(meta["samples"].values()), "stats", show_progress)
-    with progress:
+    with Bar("stats", sum(meta["samples"].values()), "samples", show=show_progress) as bar:
         for shard, key, members in iter_samples(ds, meta):
-            progress.advance(bar)
+            bar.advance()
             arrays, reference, _ = decode_sample(members, f"{shard}: sample {key!r}")
             split = acc.setdefault(shard.split("/")[0], {})
             mask = arrays["mask"][..., 0] > 0

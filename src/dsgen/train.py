@@ -25,6 +25,7 @@ from dsgen.effects.base import Layout
 from dsgen.loader import ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, check_shape, parameter_count
+from dsgen.progress import Bar
 from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write
 
@@ -537,8 +538,6 @@ def loop(
 ) -> dict:
     """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0; the
     last metrics."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
     run = Path(cfg.out)
     amp = autocast_dtype(cfg.precision, device)
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
@@ -546,14 +545,7 @@ def loop(
     batches = _batches(s.train_ds, cfg)
     step = s.step
     last = {"step": step, "params": parameter_count(s.model)}
-    columns = (
-        TextColumn("[bold]train"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("loss {task.fields[loss]}  {task.fields[rate]} samples/s"),
-    )
-    with Progress(*columns, disable=not show_progress or rank > 0) as progress:
-        bar = progress.add_task("train", total=cfg.steps, completed=step, loss="-", rate="-")
+    with Bar("train", cfg.steps, "steps", step, show_progress and rank == 0) as bar:
         t0, seen = time.perf_counter(), 0
         while step < cfg.steps:
             x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
@@ -574,7 +566,7 @@ def loop(
                 s.schedule.step()
             step, seen = step + 1, seen + len(x)
             rate = seen / (time.perf_counter() - t0)
-            progress.update(bar, completed=step, loss=f"{loss.item():.4f}", rate=f"{rate:.1f}")
+            bar.advance(info=f"loss {loss.item():.4f}, {rate:.1f} samples/s")
             elapsed = s.before_s + time.perf_counter() - t0
             last = {
                 "step": step,

@@ -12,8 +12,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from rich.progress import Progress
-
+from dsgen.progress import Bar
 from dsgen.sample import IDENTITY, Sample
 from dsgen.scene.recipe import provenance
 from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer
@@ -87,8 +86,7 @@ def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
                 "(run `dsgen verify` with the dsgen that wrote it)"
             )
         todo.append(entry)
-    with Progress(disable=not show_progress) as progress:
-        bar = progress.add_task("upgrade", total=sum(e["samples"] for e in todo))
+    with Bar("upgrade", sum(e["samples"] for e in todo), "samples", show=show_progress) as bar:
         for entry in todo:
             path = ds / entry["path"]
 
@@ -99,7 +97,7 @@ def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
             with ShardWriter(path, before_rename=record) as writer:
                 for key, members in read_samples(path):
                     writer.write(key, convert_sample(key, members, str(path)))
-                    progress.advance(bar)
+                    bar.advance()
     names = {**ATTRIBUTES, **REFERENCES}
     upgraded = {
         **meta,

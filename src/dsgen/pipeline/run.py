@@ -6,16 +6,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-
 from dsgen.pipeline.plan import Job, RenderConfig, Task, check_config, resolve, save_config
+from dsgen.progress import Bar
 from dsgen.scene.recipe import load
 from dsgen.storage import manifest
 from dsgen.storage.shards import remove_stale
@@ -134,24 +126,9 @@ def dispatch(
     from dsgen.pipeline import executors
 
     total = sum(t.count for t in mine)
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("views  {task.fields[rate]}"),
-        TimeElapsedColumn(),
-        TextColumn("left"),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-    ) as progress:
-        bar = progress.add_task(f"{job.cfg.effect} -> {out}", total=total, rate="")
-        progress.update(bar, completed=total - sum(t.count for t in todo))
-
-        def tick(views: int) -> None:
-            progress.advance(bar, views)
-            speed = progress.tasks[0].speed
-            progress.update(bar, rate=f"{speed:.2f}/s" if speed else "")
-
+    done = total - sum(t.count for t in todo)
+    with Bar(f"{job.cfg.effect} -> {out}", total, "views", done, show_progress) as bar:
+        tick = bar.advance
         if executor == "ray":
             return executors.on_ray(job, out, variant, todo, address, tick)
         if workers == 1:  # this process keeps its own thread count (--threads)
