@@ -30,7 +30,7 @@ demo: setup
 	.venv/bin/dsgen render --effect ao --views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 \
 		--shard-size 4 --attributes all --out $(DEMO)
 	.venv/bin/dsgen augment $(DEMO)
-	.venv/bin/dsgen preview $(DEMO) --n 6
+	.venv/bin/dsgen preview $(DEMO) --samples 6
 	.venv/bin/dsgen train $(DEMO) --out $(RUN) --steps 300 --batch-size 8 --val-every 100 --resume
 	.venv/bin/dsgen evaluate $(RUN) $(DEMO) --split test --baseline all --same-time
 	.venv/bin/dsgen report $(RUN)

@@ -113,7 +113,11 @@ def main() -> None:
                 f"{plain / cached:5.2f}x"
             )
         print("\n## 3. dsgen train end to end, AO (samples/s over 60 steps; ratio to defaults)")
-        options = {"defaults": {}, "--cache-mb 0": {"cache_mb": 0}, "--workers 1": {"workers": 1}}
+        options = {
+            "defaults": {},
+            "--cache-mb 0": {"cache_mb": 0},
+            "--loader-workers 1": {"loader_workers": 1},
+        }
         if bf16_supported():
             options["--precision bf16"] = {"precision": "bf16"}
         for crop in (0, 128):

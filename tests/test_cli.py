@@ -280,7 +280,7 @@ def test_a_different_render_into_existing_data_is_refused(dataset, recipes):
 def test_preview_writes_contact_sheets(dataset, tmp_path):
     from PIL import Image
 
-    result = run("preview", str(dataset), "--n", "3", "--out", str(tmp_path / "pv"))
+    result = run("preview", str(dataset), "--samples", "3", "--out", str(tmp_path / "pv"))
     assert result.exit_code == 0, result.output
     train = Image.open(tmp_path / "pv" / "train.png")
     # 13 stored buffers (12 attributes + AO) in columns, 3 samples in rows.
@@ -296,8 +296,8 @@ def test_preview_of_a_folder_without_data_set(tmp_path):
 
 
 def test_preview_needs_one_sample_or_more(dataset, tmp_path):
-    result = run("preview", str(dataset), "--n", "0", "--out", str(tmp_path / "pv"))
-    assert result.exit_code == 2 and "--n must be >= 1 samples per split, got 0" in result.output
+    result = run("preview", str(dataset), "--samples", "0", "--out", str(tmp_path / "pv"))
+    assert result.exit_code == 2 and "--samples must be >= 1 per split, got 0" in result.output
     assert not (tmp_path / "pv").exists()
 
 
@@ -350,3 +350,30 @@ def inspect_empty():
     import inspect
 
     return inspect.Parameter.empty
+
+
+def test_cli_conventions():
+    """--version from the package metadata, -h everywhere, shell completion, no one-letter long
+    options, one --out for every command's output, --workers meaning render processes only."""
+    from importlib.metadata import version
+
+    import typer
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0 and result.output.strip() == f"dsgen {version('dsgen')}"
+    assert runner.invoke(app, ["--show-completion", "bash"]).exit_code == 0
+    group = typer.main.get_command(app)
+    commands = {name: cmd for name, cmd in group.commands.items() if name != "scenes"}
+    assert runner.invoke(app, ["-h"]).exit_code == 0
+    for name, cmd in commands.items():
+        assert runner.invoke(app, [name, "-h"]).exit_code == 0, name
+        longs = [o for p in cmd.params for o in getattr(p, "opts", []) if o.startswith("--")]
+        assert all(len(o) > 3 for o in longs), (name, longs)
+        assert not {"--json", "--onnx"} & set(longs), name
+    writers = ("render", "augment", "preview", "stats", "merge", "train", "baseline", "shade",
+               "export", "envmaps")  # fmt: skip
+    for name in writers:
+        assert "--out" in [o for p in commands[name].params for o in getattr(p, "opts", [])], name
+    workers = [n for n, c in commands.items() if any("--workers" in p.opts for p in c.params)]
+    assert workers == ["render"]

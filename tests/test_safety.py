@@ -212,7 +212,7 @@ def test_nan_in_the_data_stops_training_and_augment(ds, tmp_path):
     before = snapshot(ds)
     one_line_error(cli("augment", ds), f"sample '{key}' has NaN/Inf values in Ps", progress=True)
     assert snapshot(ds) == before  # no -aug shard, no temporary left
-    assert cli("stats", ds, "--json", tmp_path / "s.json").exit_code == 0
+    assert cli("stats", ds, "--out", tmp_path / "s.json").exit_code == 0
     table = json.loads((tmp_path / "s.json").read_text())
     assert table["train"]["Ps.X"]["nonfinite"] == 16  # one row of a 16 px image
     assert table["train"]["Ps.Z"]["nonfinite"] >= 1 and table["train"]["Ns.X"]["nonfinite"] == 0
@@ -363,14 +363,17 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
         (tmp_path / "f").write_text("keep")
         args = ("augment", ds, "--out", tmp_path / "f")
     elif fault == "disk full":
-        args = ("stats", ds, "--json", "/dev/full")
+        args = ("stats", ds, "--out", "/dev/full")
     elif fault == "parent is a file":
         (tmp_path / "f").write_text("keep")
         args = ("train", ds, "--out", tmp_path / "f/run", "--steps", "1")
     one_line_error(cli(*args), message, progress=fault in ("exr bytes", "disk full"))
     if fault.startswith("checkpoint"):
-        for more in (("shade", run, ds / "x.exr", tmp_path / "o.exr"), ("export", run, "--onnx",
-                     tmp_path / "o.onnx"), ("train", ds, "--out", run, "--resume")):  # fmt: skip
+        for more in (
+            ("shade", run, ds / "x.exr", "--out", tmp_path / "o.exr"),
+            ("export", run, "--out", tmp_path / "o.onnx"),
+            ("train", ds, "--out", run, "--resume"),
+        ):
             config = (run / "config.json").read_bytes()
             one_line_error(cli(*more), message)
             assert (run / "config.json").read_bytes() == config  # resume checks before writing
@@ -625,10 +628,10 @@ def _edit_manifest(ds: Path, change) -> None:
         ("baseline --out a file", "is a file; expected a folder"),
         ("preview --out a file", "is a file; expected a folder"),
         ("envmaps --out a file", "is a file; expected a folder"),
-        ("stats --json in no folder", "its folder does not exist"),
+        ("stats --out in no folder", "its folder does not exist"),
         ("shade input not an exr", "is not a readable EXR"),
         ("shade output in no folder", "does not exist"),
-        ("export in no folder", "--onnx"),
+        ("export in no folder", "--out"),
         ("attributes name nothing", "--attributes ',' names no buffer"),
         ("DSGEN_SCENES not a folder", "is not a folder of scene recipes"),
         ("evaluate data without the inputs", "lacks the network's inputs Ns"),
@@ -677,16 +680,16 @@ def test_more_bad_inputs_are_one_line(case, message, ds, trained, recipes, tmp_p
         args = ("preview", ds, "--out", tmp_path / "f")
     elif case == "envmaps --out a file":
         args = ("envmaps", "--out", tmp_path / "f")
-    elif case == "stats --json in no folder":
-        args = ("stats", ds, "--json", tmp_path / "none/s.json")
+    elif case == "stats --out in no folder":
+        args = ("stats", ds, "--out", tmp_path / "none/s.json")
     elif case == "shade input not an exr":
-        args = ("shade", trained, tmp_path / "f", tmp_path / "o.exr")
+        args = ("shade", trained, tmp_path / "f", "--out", tmp_path / "o.exr")
     elif case == "shade output in no folder":
         ((_, members),) = list(read_samples(ds / "test/su-000000.tar"))[:1]
         (tmp_path / "a.exr").write_bytes(members["attrs.exr"])
-        args = ("shade", trained, tmp_path / "a.exr", tmp_path / "none/o.exr")
+        args = ("shade", trained, tmp_path / "a.exr", "--out", tmp_path / "none/o.exr")
     elif case == "export in no folder":
-        args = ("export", trained, "--onnx", tmp_path / "none/x.onnx")
+        args = ("export", trained, "--out", tmp_path / "none/x.onnx")
     elif case == "attributes name nothing":
         args = (*render[: -len(TINY)], *TINY, "--attributes", ",")
         args = [a if a != ds else tmp_path / "new" for a in args]

@@ -83,13 +83,14 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     x = torch.stack([b[0] for b in batch])
     y = torch.stack([b[1] for b in batch])
     torch.manual_seed(1)
+    from dsgen.effects import EFFECTS
     from dsgen.train import build
 
-    untrained, _ = build(cfg.resolved())
+    untrained = build(cfg.resolved(), EFFECTS["ao"].layout)
     with torch.no_grad():
         before = float(dssim(untrained(x), y).mean())
     train(cfg, show_progress=False)
-    model, _, _ = load_model(tmp_path / "fit")
+    model = load_model(tmp_path / "fit").model
     with torch.no_grad():
         after = float(dssim(model(x), y).mean())
     assert after < 0.5 * before, (before, after)
@@ -148,7 +149,8 @@ def test_evaluate_shade_and_export(datasets, tmp_path):
     (key, members), *_ = list(read_samples(datasets["dof"] / "test/tt-000000.tar"))
     (tmp_path / "a.exr").write_bytes(members["attrs.exr"])
     shade(tmp_path / "r", tmp_path / "a.exr", tmp_path / "out.exr")
-    model, layout, _ = load_model(tmp_path / "r")
+    net = load_model(tmp_path / "r")
+    model, layout = net.model, net.layout
     arrays, ref, _ = decode(members)
     from dsgen.schema import REFERENCES
 
@@ -157,12 +159,83 @@ def test_evaluate_shade_and_export(datasets, tmp_path):
     np.testing.assert_array_equal(got, want)
 
     path = export_onnx(tmp_path / "r", tmp_path / "dof.onnx")
-    # The exported graph keeps no padding logic: sizes are multiples of 2^(levels - 1).
-    x = torch.randn(2, layout.in_channels, 32, 48)
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    (onnx_out,) = session.run(None, {"attributes": x.numpy()})
-    with torch.no_grad():
-        np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-4, atol=1e-5)
+    for h, w in ((32, 48), (100, 100), (37, 53), (1, 1)):  # the padding is in the graph
+        x = torch.randn(2, layout.in_channels, h, w)
+        (onnx_out,) = session.run(None, {"attributes": x.numpy()})
+        with torch.no_grad():
+            np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-4, atol=1e-5)
+        assert onnx_out.shape == (2, 1, h, w)
+
+
+def test_export_names_its_inputs_and_warns_of_nothing(datasets, tmp_path):
+    """metadata_props name the input channels in order, mono or RGB and the size rule; no
+    TracerWarning (nor any other) on export."""
+    import warnings
+
+    import onnx
+
+    from dsgen.evaluate import export_onnx
+
+    cfg = TrainConfig(data=str(datasets["gi"]), out=str(tmp_path / "g"), steps=1, batch_size=2)
+    train(cfg, show_progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        path = export_onnx(tmp_path / "g", tmp_path / "g.onnx")
+    props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    assert props["dsgen.effect"] == "gi" and props["dsgen.mono"] == "true"
+    assert props["dsgen.input_channels"] == "Ns.X,Ns.Y,Ns.Z,Ps.X,Ps.Y,Ps.Z,Ldiff.<c>"
+    assert (
+        props["dsgen.output_channels"] == "<c>"
+        and "once per colour channel" in props["dsgen.usage"]
+    )
+    assert f"multiples of {2 ** (EFFECTS['gi'].levels - 1)}" in props["dsgen.size"]
+    (key, members), *_ = read_samples(datasets["gi"] / "test/tt-000000.tar")
+    arrays, ref, _ = decode(members)
+    examples_ = examples(EFFECTS["gi"].layout, arrays, ref)
+    assert len(examples_) == 3 and examples_[0][0].shape[0] == 7  # one pass per R, G, B
+
+
+def test_a_run_folder_works_without_its_data_set(datasets, tmp_path):
+    """Copied elsewhere with its data set gone, a run exports, shades and reports; evaluate
+    scores it on another data set of its effect."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from dsgen.cli import app
+    from dsgen.pipeline.run import render_dataset
+
+    data = tmp_path / "data"
+    shutil.copytree(datasets["ao"], data)
+    cfg = TrainConfig(data=str(data), out=str(tmp_path / "r"), steps=2, batch_size=2)
+    train(cfg, show_progress=False)
+    saved = json.loads((tmp_path / "r/config.json").read_text())
+    assert saved["effect"] == "ao" and saved["layout"]["input_channels"][0] == "Ns.X"
+    (key, members), *_ = read_samples(data / "test/tt-000000.tar")
+    (tmp_path / "a.exr").write_bytes(members["attrs.exr"])
+    shutil.move(tmp_path / "r", tmp_path / "moved")
+    shutil.rmtree(data)
+    cli = CliRunner()
+    run = str(tmp_path / "moved")
+    for args in (
+        ("export", run, "--out", str(tmp_path / "m.onnx")),
+        ("shade", run, str(tmp_path / "a.exr"), "--out", str(tmp_path / "o.exr")),
+    ):
+        result = cli.invoke(app, list(args))
+        assert result.exit_code == 0, result.output
+    other = tmp_path / "other"
+    cfg = tiny(recipe_of(datasets), "ao", views=2, test_views=1, seed=5)
+    render_dataset(cfg, other, show_progress=False)
+    result = cli.invoke(app, ["evaluate", run, str(other)])
+    assert result.exit_code == 0, result.output
+    result = cli.invoke(app, ["report", run])
+    assert result.exit_code == 0 and "| ao |" in result.output, result.output
+
+
+def recipe_of(datasets) -> tuple[str, ...]:
+    """The recipes the module's data sets were rendered from."""
+    return tuple(json.loads((datasets["ao"] / "render.json").read_text())["scenes"])
 
 
 def test_colour_inputs_are_not_conditioned(datasets):
@@ -202,7 +275,8 @@ def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, t
         data=str(ds), out=str(tmp_path / "n"), steps=2, batch_size=2, normalise="stats"
     )
     train(cfg, show_progress=False)
-    model, layout, _ = load_model(tmp_path / "n")
+    net = load_model(tmp_path / "n")
+    model, layout = net.model, net.layout
     torch.testing.assert_close(model.in_shift, shift)
     torch.testing.assert_close(model.in_scale, scale)
     x = torch.randn(1, layout.in_channels, 32, 32) * 3
@@ -211,7 +285,7 @@ def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, t
         model.in_shift.zero_(), model.in_scale.fill_(1.0)
         assert not torch.allclose(raw, model(x))  # the conditioning is part of the forward pass
     path = export_onnx(tmp_path / "n", tmp_path / "n.onnx")
-    model, _, _ = load_model(tmp_path / "n")
+    model = load_model(tmp_path / "n").model
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     (out,) = session.run(None, {"attributes": x.numpy()})
     np.testing.assert_allclose(out, raw.numpy(), rtol=1e-4, atol=1e-5)
@@ -224,7 +298,7 @@ def test_checkpoints_without_conditioning_load_as_identity(datasets, tmp_path):
     for k in ("in_shift", "in_scale"):
         del state["model"][k]
     torch.save(state, tmp_path / "o/checkpoint.pt")
-    model, _, _ = load_model(tmp_path / "o")
+    model = load_model(tmp_path / "o").model
     assert float(model.in_shift.abs().max()) == 0 and float(model.in_scale.min()) == 1
     del state["model"]["out.conv.bias"]
     torch.save(state, tmp_path / "o/checkpoint.pt")
@@ -294,7 +368,7 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
         (["--levels", "30"], "would be padded to 536870912 px; expected at most 7 levels"),
         (["--checkpoint-every", "0"], "--checkpoint-every must be >= 1, got 0"),
         (["--val-every", "-5"], "--val-every must be >= 1, got -5"),
-        (["--workers", "-1"], "--workers must be >= 0, got -1"),
+        (["--loader-workers", "-1"], "--loader-workers must be >= 0, got -1"),
         (["--device", "tpu"], "--device must be auto, cpu or cuda, got 'tpu'"),
         (["--cache-mb", "-1"], "--cache-mb must be >= 0, got -1"),
         (["--augment", "sideways"], "--augment must be auto, none or online"),
@@ -369,7 +443,7 @@ def test_a_resumed_run_keeps_its_recipe_and_refuses_a_different_one(datasets, tm
         "constant",
         3,
     )
-    model, _, _ = load_model(tmp_path / "r")
+    model = load_model(tmp_path / "r").model
     assert float(model.in_scale.min()) == float(model.in_scale.max()) == 1.0  # identity kept
     before = (tmp_path / "r/config.json").read_bytes()
     with pytest.raises(ValueError, match="was trained with --optimiser adadelta \\(now sgd\\)"):
@@ -428,3 +502,33 @@ def test_training_reads_the_manifest_once(datasets, tmp_path, monkeypatch):
     cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "r"), steps=4, batch_size=2)
     train(cfg, show_progress=False)
     assert len(reads) == 1, reads
+
+
+def test_tensorboard_logs_validation_rate_and_images(datasets, tmp_path):
+    """With tensorboard installed, a run's events hold train loss, samples/s and learning
+    rate, val loss and DSSIM, and network-beside-reference images, at the logged steps."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = TrainConfig(
+        data=str(datasets["ao"]),
+        out=str(tmp_path / "tb"),
+        steps=20,
+        batch_size=2,
+        val_every=10,
+        val_batches=1,
+    )
+    train(cfg, show_progress=False)
+    events = EventAccumulator(str(tmp_path / "tb/tensorboard"), size_guidance={"images": 0})
+    events.Reload()
+    tags = events.Tags()
+    for tag in ("train/loss", "train/samples_per_s", "train/lr", "val/loss", "val/dssim"):
+        assert [e.step for e in events.Scalars(tag)] == [10, 20], tag
+    rows = [json.loads(line) for line in (tmp_path / "tb/metrics.jsonl").read_text().splitlines()]
+    val = [r for r in rows if r["split"] == "val"]
+    assert [e.value for e in events.Scalars("val/dssim")] == pytest.approx(
+        [r["dssim"] for r in val]
+    )
+    assert events.Scalars("train/lr")[0].value < 3e-3  # cosine decay from Adam's 3e-3
+    (image_tag,) = tags["images"]
+    shots = events.Images(image_tag)
+    assert [s.step for s in shots] == [10, 20] and shots[0].width == 2 * shots[0].height

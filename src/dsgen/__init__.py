@@ -1,3 +1,6 @@
 """dsgen: data sets and Deep Shaders for screen-space shading (Nalbach et al., Deep Shading)."""
 
-__version__ = "0.1.0"
+from importlib.metadata import version
+
+__version__ = version("dsgen")
+"""The one version string: the installed package's metadata (pyproject.toml)."""

@@ -12,13 +12,14 @@ import typer
 
 from dsgen.options import config_options
 
+HELP = {"help_option_names": ["-h", "--help"]}
 app = typer.Typer(
     help="Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders.",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
+    context_settings=HELP,
 )
-scenes_app = typer.Typer(help="The scene recipes.", no_args_is_help=True)
+scenes_app = typer.Typer(help="The scene recipes.", no_args_is_help=True, context_settings=HELP)
 app.add_typer(scenes_app, name="scenes")
 
 
@@ -71,10 +72,24 @@ def errors(command):
     return wrapped
 
 
+def show_version(value: bool) -> None:
+    if value:
+        from dsgen import __version__
+
+        typer.echo(f"dsgen {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
 def options(
     debug: Annotated[
         bool, typer.Option("--debug", help="Show tracebacks (as DSGEN_DEBUG=1 does).")
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=show_version, is_eager=True, help="Print the version and exit."
+        ),
     ] = False,
 ):
     """Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders."""
@@ -209,15 +224,13 @@ def render(
 @errors
 def preview(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    n: Annotated[int, typer.Option(help="Samples per split.")] = 8,
-    out: Annotated[
-        Path | None, typer.Option(help="Folder for the PNGs (default: DATASET/preview).")
-    ] = None,
+    samples: Annotated[int, _opt("Samples per split.")] = 8,
+    out: Annotated[Path | None, _opt("Folder for the PNGs (default: DATASET/preview).")] = None,
 ):
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
     from dsgen.preview import preview as make
 
-    paths = make(dataset, n, out)
+    paths = make(dataset, samples, out)
     for p in paths:
         typer.echo(str(p))
 
@@ -279,9 +292,7 @@ def upgrade_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.
 @errors
 def stats_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    json_out: Annotated[
-        Path | None, typer.Option("--json", help="Also write the table as JSON here.")
-    ] = None,
+    out: Annotated[Path | None, _opt("Also write the table as JSON to this file.")] = None,
 ):
     """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels), and
     the NaN/Inf count."""
@@ -289,14 +300,14 @@ def stats_cmd(
 
     from dsgen.datasets import stats
 
-    if json_out and not json_out.parent.is_dir():
-        raise ValueError(f"--json '{json_out}': its folder does not exist")
+    if out and not out.parent.is_dir():
+        raise ValueError(f"--out '{out}': its folder does not exist")
     table = stats(dataset)
-    if json_out:
+    if out:
         try:
-            json_out.write_text(json.dumps(table, indent=2))
+            out.write_text(json.dumps(table, indent=2))
         except OSError as e:
-            raise ValueError(f"--json '{json_out}': {e.strerror or e}") from e
+            raise ValueError(f"--out '{out}': {e.strerror or e}") from e
     for split, channels in table.items():
         typer.echo(f"{split}")
         typer.echo(
@@ -484,7 +495,7 @@ def report_cmd(
 def shade_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     attrs: Annotated[Path, typer.Argument(help="A sample's <key>.attrs.exr.")],
-    out: Annotated[Path, typer.Argument(help="The output EXR.")],
+    out: Annotated[Path, _opt("The output EXR (the reference's channels: R, G, B or Y).")],
 ):
     """Run a trained Deep Shader on one sample's attribute buffers."""
     from dsgen.evaluate import shade
@@ -497,13 +508,14 @@ def shade_cmd(
 @errors
 def export_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
-    onnx: Annotated[Path, _opt("The ONNX file to write.")],
+    out: Annotated[Path, _opt("The ONNX file to write.")],
 ):
-    """Export a trained Deep Shader as ONNX (dynamic batch and image size)."""
+    """Export a trained Deep Shader as ONNX: any batch and image size, input channels named in
+    its metadata."""
     from dsgen.evaluate import export_onnx
 
-    export_onnx(run, onnx)
-    typer.echo(str(onnx))
+    export_onnx(run, out)
+    typer.echo(str(out))
 
 
 @app.command()
@@ -541,15 +553,25 @@ def _show(value) -> str:
 @app.command("envmaps")
 @errors
 def write_envmaps(
-    out: Annotated[Path, _opt("Folder to write the built-in maps into.")] = Path("textures/env"),
-):
+    out: Annotated[
+        Path | None,
+        _opt("Folder to write the maps into (default: where render reads them, DSGEN_ENVMAPS "
+             "or the checkout's textures/env)."),
+    ] = None,
+):  # fmt: skip
     """(Re)generate the built-in procedural environment maps (sky, studio) as EXR files."""
-    from dsgen.scene.envmaps import write_builtin
+    from dsgen.scene.envmaps import builtin_dir, write_builtin
 
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out}' is a file; expected a folder")
-    for path in write_builtin(out):
+    folder = out or builtin_dir()
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--out '{folder}' is a file; expected a folder")
+    for path in write_builtin(folder):
         typer.echo(str(path))
+    if folder.resolve() != builtin_dir().resolve():
+        typer.echo(
+            f"render reads built-in maps from {builtin_dir()}; use these with "
+            f"DSGEN_ENVMAPS={folder} or --envmap {folder}/sky.exr"
+        )
 
 
 @scenes_app.command("list")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -227,7 +228,8 @@ def evaluate(
 ) -> dict:
     """The network and baselines on a split; writes eval-<split>.json and .png in the run.
     With `same_time`, each baseline first gets the ladder setting of the network's run time."""
-    model, layout, cfg = load_model(run)
+    net = load_model(run)
+    model, layout, cfg = net.model, net.layout, net.cfg
     check_data(layout, ds, run)
     methods = list(baselines or [])
     budgets = None
@@ -280,7 +282,8 @@ def score_baseline(
 
 def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     """Run a trained Deep Shader on one sample's attribute EXR; write its output EXR."""
-    model, layout, _ = load_model(run)
+    net = load_model(run)
+    model, layout = net.model, net.layout
     try:
         arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
     except (RuntimeError, OSError) as e:
@@ -292,23 +295,65 @@ def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     atomic_write(Path(out_exr), exr.encode([ref_buffer], {ref_buffer.name: image}))
 
 
-def export_onnx(run: Path, path: Path, height: int = 256, width: int = 256) -> Path:
-    """The network as ONNX for real-time renderers: dynamic batch and size, where height and
-    width must be multiples of 2^(levels - 1) (the padding for other sizes is not exported)."""
+def export_onnx(run: Path, path: Path) -> Path:
+    """The network as ONNX for real-time renderers, from the run folder alone: dynamic batch and
+    any image size (the padding to multiples of 2^(levels - 1) and the crop back are in the
+    graph), input conditioning included, and `metadata_props` naming the input channels in
+    order, mono or RGB, and the size rule."""
+    try:
+        import onnx
+    except ImportError:
+        raise ValueError("dsgen export needs onnx: pip install 'dsgen[onnx]'") from None
     path = Path(path)
     if not path.parent.is_dir():
-        raise ValueError(f"--onnx '{path}': its folder does not exist")
-    model, layout, _ = load_model(run)
-    x = torch.zeros(1, layout.in_channels, height, width)
+        raise ValueError(f"--out '{path}': its folder does not exist")
+    net = load_model(run)
+    m = 2 ** (net.cfg.levels - 1)
+    x = torch.zeros(1, net.layout.in_channels, m, m)
     buffer = io.BytesIO()
-    torch.onnx.export(
-        model,
-        (x,),
-        buffer,
-        input_names=["attributes"],
-        output_names=["shading"],
-        dynamic_axes={"attributes": {0: "b", 2: "h", 3: "w"}, "shading": {0: "b", 2: "h", 3: "w"}},
-        dynamo=False,
-    )
-    atomic_write(path, buffer.getvalue())
+    with warnings.catch_warnings():
+        # The TorchScript exporter (needs no onnxscript, traces the size-dependent padding)
+        # announces its own deprecation on every call.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            net.model,
+            (x,),
+            buffer,
+            input_names=["attributes"],
+            output_names=["shading"],
+            dynamic_axes={
+                "attributes": {0: "batch", 2: "height", 3: "width"},
+                "shading": {0: "batch", 2: "height", 3: "width"},
+            },
+            dynamo=False,
+        )
+    graph = onnx.load_from_string(buffer.getvalue())
+    for key, value in onnx_metadata(net).items():
+        graph.metadata_props.add(key=key, value=value)
+    atomic_write(path, graph.SerializeToString())
     return path
+
+
+def onnx_metadata(net) -> dict[str, str]:
+    """What a renderer needs to feed the exported network, as ONNX metadata_props."""
+    layout = net.layout
+    info = layout.to_json()
+    mono = layout.mono and layout.per_frame > 1
+    return {
+        "dsgen.effect": net.effect,
+        "dsgen.input_channels": ",".join(info["input_channels"]),
+        "dsgen.output_channels": ",".join(info["output_channels"]),
+        "dsgen.mono": "true" if layout.mono else "false",
+        "dsgen.usage": (
+            "run once per colour channel c of R, G, B: inputs written <c> take that channel of "
+            "their buffer, and the output is channel c"
+            if mono
+            else "one pass: the output channels are those listed"
+        ),
+        "dsgen.size": (
+            "any height and width: padded inside the graph to multiples of "
+            f"{2 ** (net.cfg.levels - 1)} (replicate) and cropped back"
+        ),
+        "dsgen.inputs_are": "raw buffers in dsgen's units; the conditioning is in the graph",
+        "dsgen.steps": str(net.step),
+    }

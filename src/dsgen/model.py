@@ -72,7 +72,9 @@ class DeepShader(nn.Module):
         x = (x - self.in_shift[:, None, None]) / self.in_scale[:, None, None]
         m = 2 ** (self.levels - 1)
         pad_h, pad_w = (-h) % m, (-w) % m
-        if pad_h or pad_w:
+        # Traced for ONNX, the padding is always in the graph (its amounts follow the input's
+        # size); eagerly, a size that needs none costs no copy.
+        if torch.jit.is_tracing() or pad_h or pad_w:
             x = F.pad(x, (0, pad_w, 0, pad_h), mode="replicate")
         skips = []
         for n, step in enumerate(self.down):

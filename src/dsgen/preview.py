@@ -102,7 +102,7 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
     """Write one contact sheet per split with up to `n` samples each; the PNG paths."""
     dataset = Path(dataset)
     if n < 1:
-        raise ValueError(f"--n must be >= 1 samples per split, got {n}")
+        raise ValueError(f"--samples must be >= 1 per split, got {n}")
     meta = manifest.read(dataset)
     manifest.check_shards(dataset, meta)
     out = Path(out) if out else dataset / "preview"

@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import torch
-
 from dsgen.effects import get_effect
 from dsgen.model import parameter_count
 from dsgen.storage import manifest
@@ -35,10 +33,10 @@ def row(run: Path, split: str = "test") -> dict:
     if not path.is_file():
         raise ValueError(f"'{run}' has no {path.name}; run 'dsgen evaluate {run} DATA' first")
     table = json.loads(path.read_text())
-    model, layout, cfg = load_model(run)
-    state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=True)
-    meta = manifest.read(Path(cfg.data))
-    spec = get_effect(meta["effect"])
+    net = load_model(run)
+    cfg = net.cfg
+    samples = net.data_samples or manifest.read(Path(cfg.data))["samples"]  # older runs
+    spec = get_effect(net.effect)
     overall = table["overall"]
     scores = {k[: -len("_ssim")]: v for k, v in overall.items() if k.endswith("_ssim")}
     classic = {k: v for k, v in scores.items() if k != "trivial"}
@@ -48,11 +46,11 @@ def row(run: Path, split: str = "test") -> dict:
     return {
         "effect": spec.name,
         "inputs": ", ".join(spec.inputs),
-        "mono": layout.mono,
+        "mono": net.layout.mono,
         "u0": cfg.u0,
         "levels": cfg.levels,
         "kernel": cfg.kernel,
-        "params": parameter_count(model),
+        "params": parameter_count(net.model),
         "ssim": overall.get("ssim"),
         "baseline": best,
         "baseline_ssim": classic.get(best),
@@ -61,9 +59,9 @@ def row(run: Path, split: str = "test") -> dict:
         "baseline_ms": timed.get("methods", {}).get(best, {}).get("ms"),
         "same_time": bool(timed) and timed.get("methods", {}).get(best, {}).get("within_budget"),
         "device": timed.get("device"),
-        "steps": state["step"],
-        "train_s": state.get("train_s"),
-        "samples": meta["samples"],
+        "steps": net.step,
+        "train_s": net.train_s,
+        "samples": samples,
         "test_samples": overall["samples"],
         "paper_ssim": paper_ssim,
         "paper_ms": paper_ms,

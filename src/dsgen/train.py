@@ -73,7 +73,7 @@ class TrainConfig:
     """Steps between validation losses."""
     val_batches: int = 4
     """Batches of the val split per validation loss."""
-    workers: int = 0
+    loader_workers: int = 0
     """Data-loader worker processes (0: decode in the training process)."""
     augment: str = "auto"
     """online (a random dihedral transform per sample, as 'dsgen augment' bakes), none, or auto:
@@ -139,7 +139,7 @@ class TrainConfig:
             ("--checkpoint-every", self.checkpoint_every, 1),
             ("--val-every", self.val_every, 1),
             ("--val-batches", self.val_batches, 1),
-            ("--workers", self.workers, 0),
+            ("--loader-workers", self.loader_workers, 0),
             ("--u0", self.u0, 1),
             ("--levels", self.levels, 1),
             ("--kernel", self.kernel, 1),
@@ -174,7 +174,7 @@ CONTINUATION = (
     "checkpoint_every",
     "val_every",
     "val_batches",
-    "workers",
+    "loader_workers",
     "device",
     "cache_mb",
     "precision",
@@ -184,8 +184,26 @@ LEGACY = {"normalise": "none", "crop": 0, "schedule": "constant", "init": "torch
 """What a config.json from before a setting existed meant by leaving it out."""
 
 
+RENAMED = {"workers": "loader_workers"}
+"""Settings an older config.json names differently."""
+RUN_KEYS = ("effect", "layout", "data_samples")
+"""What config.json and the checkpoint hold beside the TrainConfig fields, so that a run folder
+works without its data set: the network's effect and layout, the training data's sample counts."""
+
+
+def run_info(meta: dict) -> dict:
+    """The RUN_KEYS of a run trained on the data set of manifest `meta`."""
+    return {
+        "effect": meta["effect"],
+        "layout": get_effect(meta["effect"]).layout.to_json(),
+        "data_samples": meta["samples"],
+    }
+
+
 def saved_config(d: dict) -> TrainConfig:
-    """A run's config.json as a TrainConfig, settings it predates at their old meaning."""
+    """A run's config.json (or a checkpoint's config) as a TrainConfig, settings it predates
+    at their old meaning."""
+    d = {RENAMED.get(k, k): v for k, v in d.items() if k not in RUN_KEYS}
     return TrainConfig(**{**LEGACY, **d})
 
 
@@ -238,14 +256,11 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
-def build(cfg: TrainConfig, effect: str | None = None) -> tuple[DeepShader, Layout]:
-    """The network for a resolved config and its effect (default: the data set's)."""
-    spec = get_effect(effect or model_effect(cfg))
-    layout = spec.layout
-    model = DeepShader(
+def build(cfg: TrainConfig, layout: Layout) -> DeepShader:
+    """The network of a resolved config for `layout`."""
+    return DeepShader(
         layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
     )
-    return model, layout
 
 
 def _optimiser(cfg: TrainConfig, params):
@@ -258,15 +273,24 @@ def _optimiser(cfg: TrainConfig, params):
 
 def _batches(ds: ShardDataset, cfg: TrainConfig):
     loader = DataLoader(
-        ds, batch_size=cfg.batch_size, num_workers=cfg.workers, persistent_workers=cfg.workers > 0
+        ds,
+        batch_size=cfg.batch_size,
+        num_workers=cfg.loader_workers,
+        persistent_workers=cfg.loader_workers > 0,
     )
     return iter(loader)
 
 
+TB_SCALARS = ("loss", "dssim", "samples_per_s", "lr")
+"""Metrics rows' keys that TensorBoard plots, per split."""
+
+
 class Log:
-    """Metrics as JSON lines and CSV, and TensorBoard scalars when tensorboard is installed.
-    Opened at step `step`, rows of later steps (logged after the checkpoint that a resume
-    starts from) are dropped, so a resumed run's log equals an uninterrupted one's."""
+    """Metrics as JSON lines and CSV; with tensorboard installed (`dsgen[tensorboard]`) also
+    TensorBoard scalars (train loss, samples/s and learning rate, val loss and DSSIM) and images
+    (network beside reference on val samples). Opened at step `step`, rows of later steps
+    (logged after the checkpoint that a resume starts from) are dropped, so a resumed run's log
+    equals an uninterrupted one's."""
 
     def __init__(self, run: Path, step: int = 0):
         self.csv_path = run / "metrics.csv"
@@ -278,7 +302,11 @@ class Log:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # tensorboard is optional
             SummaryWriter = None
-        self.tb = SummaryWriter(str(run / "tensorboard")) if SummaryWriter else None
+        self.tb = (
+            SummaryWriter(str(run / "tensorboard"), purge_step=step or None)
+            if SummaryWriter
+            else None
+        )
 
     def write(self, row: dict) -> None:
         self.jsonl.write(json.dumps(row) + "\n")
@@ -290,7 +318,17 @@ class Log:
                 w.writeheader()
             w.writerow({k: row.get(k, "") for k in w.fieldnames})
         if self.tb:
-            self.tb.add_scalar(f"{row['split']}/loss", row["loss"], row["step"])
+            for key in TB_SCALARS:
+                if key in row:
+                    self.tb.add_scalar(f"{row['split']}/{key}", row[key], row["step"])
+
+    def images(self, step: int, pred: torch.Tensor, target: torch.Tensor) -> None:
+        """(B, C, H, W) network outputs beside their references, tone-mapped x / (1 + x) for
+        radiance (AO is in [0, 1] already), as TensorBoard images."""
+        if self.tb:
+            both = torch.cat([pred, target], -1).float().clamp(min=0)
+            both = both if both.max() <= 1 else both / (1 + both)
+            self.tb.add_images("val/network | reference", both.clamp(0, 1), step)
 
     def close(self) -> None:
         self.jsonl.close()
@@ -323,10 +361,11 @@ def _truncate_rows(path: Path, step: int) -> None:
 
 
 def save_checkpoint(
-    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float, effect: str
+    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float, info: dict
 ) -> None:
-    """The run's state after `step` steps and `train_s` seconds of training (over resumes),
-    renamed into place complete; weights that are not finite are never saved."""
+    """The run's state after `step` steps and `train_s` seconds of training (over resumes) with
+    `info` (`run_info`), renamed into place complete; weights that are not finite are never
+    saved."""
     weights = model.state_dict()
     bad = [n for n, p in weights.items() if not torch.isfinite(p).all()]
     if bad:
@@ -337,7 +376,7 @@ def save_checkpoint(
         "step": step,
         "train_s": train_s,
         "config": dataclasses.asdict(cfg),
-        "effect": effect,
+        **info,
     }
     buffer = io.BytesIO()
     torch.save(state, buffer)
@@ -359,17 +398,49 @@ def load_checkpoint(run: Path, device: str | torch.device = "cpu") -> dict:
     return state
 
 
-def load_model(run: Path, device: str = "cpu") -> tuple[DeepShader, Layout, TrainConfig]:
-    """A trained network, its layout and config from a run folder."""
+@dataclass
+class Trained:
+    """A run folder's network, ready to shade: what it reads and writes, how it was trained."""
+
+    model: DeepShader
+    layout: Layout
+    cfg: TrainConfig
+    effect: str
+    step: int
+    train_s: float | None
+    data_samples: dict | None
+    """Samples per split of the training data (None for runs from before it was recorded)."""
+
+
+def load_model(run: Path, device: str = "cpu") -> Trained:
+    """A trained network from its run folder alone (runs from before the checkpoint held the
+    effect and layout: with their data set's help)."""
     state = load_checkpoint(run, device)
     cfg = saved_config(state["config"])
-    model, layout = build(cfg, state.get("effect"))  # older checkpoints: the data set's
+    effect = state.get("effect") or old_run_effect(run, cfg)
+    layout = Layout.from_json(state["layout"]) if "layout" in state else get_effect(effect).layout
+    model = build(cfg, layout)
     _load_weights(model, state["model"])
-    return model.eval(), layout, cfg
+    return Trained(
+        model.eval(),
+        layout,
+        cfg,
+        effect,
+        state["step"],
+        state.get("train_s"),
+        state.get("data_samples"),
+    )
 
 
-def model_effect(cfg: TrainConfig) -> str:
-    return manifest.read(Path(cfg.data))["effect"]
+def old_run_effect(run: Path, cfg: TrainConfig) -> str:
+    """The effect of a run whose checkpoint predates recording it: its data set's."""
+    try:
+        return manifest.read(Path(cfg.data))["effect"]
+    except ValueError as e:
+        raise ValueError(
+            f"'{run}' is from before runs named their effect, and its data set is unreadable "
+            f"({e}); retrain or keep it beside its data"
+        ) from None
 
 
 def check_effect(state: dict, effect: str, where: Path) -> None:
@@ -400,6 +471,16 @@ def validate(model, ds: ShardDataset, cfg: TrainConfig, loss_fn, device) -> dict
             n += len(x)
     model.train()
     return {"loss": total / max(n, 1), "dssim": d / max(n, 1)}
+
+
+def val_images(model, ds: ShardDataset, device, n: int = 4) -> tuple[torch.Tensor, torch.Tensor]:
+    """The network's output and the reference of the first `n` examples of the val stream."""
+    x, y = next(iter(DataLoader(ds, batch_size=n)))
+    model.eval()
+    with torch.no_grad():
+        pred = model(x.to(device)).cpu()
+    model.train()
+    return pred, y
 
 
 def distributed(device: torch.device) -> tuple[int, int]:
@@ -454,7 +535,7 @@ def restore(
     (input statistics from the data set)."""
     run = Path(cfg.out)
     torch.manual_seed(cfg.seed)
-    model, _ = build(cfg, meta["effect"])
+    model = build(cfg, get_effect(meta["effect"]).layout)
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
@@ -514,10 +595,11 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     run = Path(cfg.out)
     if rank == 0:
         run.mkdir(parents=True, exist_ok=True)
-        atomic_write(run / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2))
+        saved = {**dataclasses.asdict(cfg), **run_info(meta)}
+        atomic_write(run / "config.json", json.dumps(saved, indent=2))
     log = Log(run, session.step) if rank == 0 else None
     try:
-        last = loop(cfg, session, device, rank, log, val_spp, meta["effect"], show_progress)
+        last = loop(cfg, session, device, rank, log, val_spp, run_info(meta), show_progress)
     finally:
         if log:
             log.close()
@@ -533,7 +615,7 @@ def loop(
     rank: int,
     log: Log | None,
     val_spp: int,
-    effect: str,
+    info: dict,
     show_progress: bool,
 ) -> dict:
     """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0; the
@@ -573,6 +655,7 @@ def loop(
                 "split": "train",
                 "loss": loss.item(),
                 "samples_per_s": rate,
+                "lr": s.optimiser.param_groups[0]["lr"],
                 "train_s": elapsed,
             }
             if step % cfg.checkpoint_every == 0:
@@ -587,6 +670,8 @@ def loop(
             if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
                 val = validate(s.model, s.val_ds, cfg, loss_fn, device)
                 log.write({"step": step, "split": "val", "val_spp": val_spp, **val})
+                if log.tb:
+                    log.images(step, *val_images(s.model, s.val_ds, device))
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                save_checkpoint(run, s.model, s.optimiser, step, cfg, elapsed, effect)
+                save_checkpoint(run, s.model, s.optimiser, step, cfg, elapsed, info)
     return last

@@ -106,6 +106,30 @@ class Layout:
         """Network passes per frame: a mono network runs once per reference channel (AO: 1)."""
         return REFERENCES[self.reference].channels if self.mono else 1
 
+    def channel_names(self) -> list[str]:
+        """The network's input channels in order, by EXR name; a mono network reads colour
+        buffers one channel at a time, written `L.<c>` (c: the output channel being shaded)."""
+        return [
+            f"{n}.<c>" if self.mono and ATTRIBUTES[n].colour else c
+            for n in self.inputs
+            for c in ([n] if self.mono and ATTRIBUTES[n].colour else ATTRIBUTES[n].exr_channels)
+        ]
+
+    def to_json(self) -> dict:
+        """What a run folder records of its network, so it works without its data set."""
+        per_channel = self.mono and self.per_frame > 1
+        return {
+            "inputs": list(self.inputs),
+            "reference": self.reference,
+            "mono": self.mono,
+            "input_channels": self.channel_names(),
+            "output_channels": ["<c>"] if per_channel else REFERENCES[self.reference].exr_channels,
+        }
+
+    @staticmethod
+    def from_json(d: dict) -> Layout:
+        return Layout(tuple(d["inputs"]), d["reference"], bool(d["mono"]))
+
 
 @dataclass(frozen=True)
 class EffectSpec:

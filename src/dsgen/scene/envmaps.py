@@ -7,11 +7,14 @@ row H-1 down; a direction d maps to u = atan2(d.x, -d.z) / (2 pi) mod 1 and v = 
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
 import numpy as np
 import OpenEXR
+
+from dsgen.storage.shards import atomic_write
 
 SUFFIXES = (".exr", ".hdr")
 
@@ -82,10 +85,13 @@ BUILTIN = {"sky": sky, "studio": studio}
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
-    """Save an (H, W, 3) map as a float32 RGB EXR (ZIP)."""
+    """Save an (H, W, 3) map as a float32 RGB EXR (ZIP), renamed into place whole (render may
+    be reading the old one)."""
     channels = {c: np.ascontiguousarray(image[..., i], np.float32) for i, c in enumerate("RGB")}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    OpenEXR.File(header, channels).write(str(path))
+    data = io.BytesIO()
+    OpenEXR.File(header, channels).write(data)
+    atomic_write(path, data.getvalue())
 
 
 def write_builtin(folder: Path) -> list[Path]:
