@@ -59,7 +59,7 @@ def test_he_init_keeps_each_steps_second_moment_and_the_coarse_levels_alive():
     x = torch.randn(4, 32, 64, 64)
     step = DeepShader(32, 1, 32, 2, 3).down[1]  # 32 -> 64 kernels in 2 groups
     y = step(x)  # convolution and leaky ReLU
-    assert float(y.pow(2).mean()) == pytest.approx(float(x.pow(2).mean()), rel=0.1)
+    assert float(y.detach().pow(2).mean()) == pytest.approx(float(x.pow(2).mean()), rel=0.1)
     assert float(step.conv.bias.abs().max()) == 0
     rms = {}
     for init in ("he", "torch"):

@@ -4,6 +4,9 @@ The reference is the indirect irradiance over pi at each visible point x: the me
 cosine-distributed directions from x of the diffuse direct light Ldiff leaving the point y that
 the ray hits within `radius` (0 where it hits nothing). It is stored before multiplication with
 x's albedo: the one-bounce image is L + Rdiff * reference.
+
+The estimator is the `dsgen_gi` integrator's (`render/integrators/gi.py`), which runs on any
+Mitsuba scene too.
 """
 
 from __future__ import annotations
@@ -24,29 +27,16 @@ class GIParams:
 
 
 def make_renderer(params: GIParams):
-    import drjit as dr
-    import mitsuba as mi
-
-    from dsgen.render import jit
+    """gi references with the `dsgen_gi` kernel on the view's materials and light."""
     from dsgen.render.film import estimate
-    from dsgen.render.shading import direct_light, facing, primary_hit
+    from dsgen.render.integrators.gi import gi_radiance
+    from dsgen.render.materials import view_materials
+    from dsgen.render.shading import point_light
 
     def render(ctx: ViewContext) -> EffectOutput:
-        scene, table, light = ctx.rs.mi_scene, ctx.table, ctx.view.light
-        position, intensity = jit.point(light.position), jit.color(light.intensity)
-
-        def radiance(ray, sampler):
-            si, hit, n = primary_hit(scene, ray)
-            d = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
-            bounce = si.spawn_ray(d)
-            bounce.maxt = jit.scalar(params.radius)
-            sy = scene.ray_intersect(bounce, hit)
-            found = hit & sy.is_valid()
-            ny = facing(sy.sh_frame.n, -d)
-            mat = table.lookup(ctx.rs.object_index(sy), sy.p, sy.n, found)
-            _, Ldiff = direct_light(scene, sy, ny, -d, mat, position, intensity, found)
-            return dr.select(found, Ldiff, 0.0)
-
+        materials = view_materials(ctx.rs, ctx.table)
+        light = point_light(ctx.view.light)
+        radiance = gi_radiance(ctx.rs.mi_scene, materials, *light, params.radius)
         image = estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed)
         return EffectOutput(image, params={"radius": params.radius})
 

@@ -4,6 +4,9 @@ of the visible point, unshadowed (incoming light is taken as unblocked, as in th
 Each sample draws one direction from the environment map and one from the Phong lobes and
 combines them with the power heuristic (multiple importance sampling), so that both sharp
 lights in the map and glossy lobes converge.
+
+The estimator is the `dsgen_ibl` integrator's (`render/integrators/ibl.py`), which runs on any
+Mitsuba scene too.
 """
 
 from __future__ import annotations
@@ -23,42 +26,17 @@ class IBLParams:
         envmaps.resolve(self.envmap)
 
 
-def ibl_radiance(rs, table, env):
-    """Radiance function for `film.estimate`: MIS estimate of the unshadowed Phong IBL."""
-    import drjit as dr
-
-    from dsgen.render.shading import mis_weight, phong, phong_pdf, phong_sample, primary_hit
-
-    def radiance(ray, sampler):
-        si, hit, n = primary_hit(rs.mi_scene, ray)
-        wo = -ray.d
-        mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
-
-        def weighted(wi, pdf_own, pdf_other):
-            cos = dr.dot(n, wi)
-            f, _ = phong(mat, n, wi, wo)
-            w = mis_weight(pdf_own, pdf_other)
-            ok = hit & (cos > 0) & (pdf_own > 0)
-            return dr.select(ok, env.eval(wi) * f * cos * w / pdf_own, 0.0)
-
-        wi_e, pdf_e = env.sample(sampler.next_2d(hit), hit)
-        from_env = weighted(wi_e, pdf_e, phong_pdf(mat, n, wo, wi_e))
-        wi_b = phong_sample(mat, n, wo, sampler.next_1d(hit), sampler.next_2d(hit))
-        pdf_b = phong_pdf(mat, n, wo, wi_b)
-        from_bsdf = weighted(wi_b, pdf_b, env.pdf(wi_b, hit))
-        return from_env + from_bsdf
-
-    return radiance
-
-
 def make_renderer(params: IBLParams):
+    """ibl references with the `dsgen_ibl` kernel on the view's materials."""
     from dsgen.render.environment import Environment
     from dsgen.render.film import estimate
+    from dsgen.render.integrators.ibl import ibl_radiance
+    from dsgen.render.materials import view_materials
 
     env = Environment.from_name(params.envmap)
 
     def render(ctx: ViewContext) -> EffectOutput:
-        radiance = ibl_radiance(ctx.rs, ctx.table, env)
+        radiance = ibl_radiance(ctx.rs.mi_scene, view_materials(ctx.rs, ctx.table), env)
         return EffectOutput(estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed))
 
     return render

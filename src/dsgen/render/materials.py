@@ -1,8 +1,11 @@
-"""Per-view material tables on the device, looked up per hit by object index."""
+"""Materials at surface hits: dsgen's per-view tables, looked up per hit by object index, and
+the `MaterialAt` functions every estimator takes (so that the same kernel also runs on a
+Mitsuba scene's own BSDFs, `render/mitsuba_scene.py`)."""
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import drjit as dr
@@ -20,6 +23,10 @@ class SurfaceMaterial:
     rspec: mi.Color3f
     rgloss: mi.Float
     rscatt: mi.Color3f
+
+
+MaterialAt = Callable[[mi.SurfaceInteraction3f, mi.Bool], SurfaceMaterial]
+"""(hits, active) -> the material at each hit."""
 
 
 class TexturePool:
@@ -91,3 +98,12 @@ class MaterialTable:
             dr.gather(mi.Float, self.rgloss, obj, active),
             dr.gather(mi.Color3f, self.rscatt, obj, active),
         )
+
+
+def view_materials(rs, table: MaterialTable) -> MaterialAt:
+    """The MaterialAt of a dsgen view: its table, by the object index of each hit of `rs`."""
+
+    def at(si: mi.SurfaceInteraction3f, active: mi.Bool) -> SurfaceMaterial:
+        return table.lookup(rs.object_index(si), si.p, si.n, active)
+
+    return at

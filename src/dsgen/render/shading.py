@@ -13,7 +13,7 @@ import mitsuba as mi
 
 from dsgen.render import jit
 from dsgen.render.geometry import RenderScene
-from dsgen.render.materials import MaterialTable, SurfaceMaterial
+from dsgen.render.materials import MaterialAt, MaterialTable, SurfaceMaterial, view_materials
 from dsgen.scene.model import PointLight
 
 Extra = Callable[
@@ -73,21 +73,37 @@ def direct_light(
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
 
 
-def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra | None = None):
+def point_light(light: PointLight) -> tuple[mi.Point3f, mi.Color3f]:
+    """A view's point light as device arrays (position, intensity)."""
+    return jit.point(light.position), jit.color(light.intensity)
+
+
+def direct_radiance(
+    scene: mi.Scene,
+    material_at: MaterialAt,
+    position: mi.Point3f,
+    intensity: mi.Color3f,
+    extra: Extra | None = None,
+):
     """Radiance function for `film.estimate`: direct light L at the first hit, plus what `extra`
-    adds there (an effect's own term); 0 where rays miss."""
-    position, intensity = jit.point(light.position), jit.color(light.intensity)
+    adds there (an effect's own term); 0 where rays miss. `dsgen_direct` runs it on any
+    Mitsuba scene."""
 
     def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
-        si, hit, n = primary_hit(rs.mi_scene, ray)
+        si, hit, n = primary_hit(scene, ray)
         wo = -ray.d
-        mat = table.lookup(rs.object_index(si), si.p, si.n, hit)
-        L, _ = direct_light(rs.mi_scene, si, n, wo, mat, position, intensity, hit)
+        mat = material_at(si, hit)
+        L, _ = direct_light(scene, si, n, wo, mat, position, intensity, hit)
         if extra is not None:
             L += extra(si, n, mat, sampler, hit)
         return dr.select(hit, L, 0.0)
 
     return radiance
+
+
+def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra | None = None):
+    """`direct_radiance` of a dsgen view: its scene, material table and light."""
+    return direct_radiance(rs.mi_scene, view_materials(rs, table), *point_light(light), extra)
 
 
 def reflect(w: mi.Vector3f, n: mi.Vector3f) -> mi.Vector3f:

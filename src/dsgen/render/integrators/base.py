@@ -1,0 +1,27 @@
+"""The shape of dsgen's reference integrators: a radiance kernel run on a Mitsuba scene's own
+BSDFs and point light (`mitsuba_scene`), the kernel `dsgen render` runs on its views."""
+
+from __future__ import annotations
+
+import mitsuba as mi
+
+from dsgen.render.film import Radiance
+
+
+class ReferenceIntegrator(mi.SamplingIntegrator):
+    """A SamplingIntegrator whose `sample` is the radiance of `kernel(scene)`."""
+
+    def kernel(self, scene: mi.Scene) -> Radiance:
+        raise NotImplementedError
+
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        value = self.kernel(scene)(mi.Ray3f(ray), sampler)
+        return mi.Spectrum(value), mi.Bool(active), []
+
+
+def positive(props: mi.Properties, name: str, default: float, plugin: str) -> float:
+    """A float property that must be > 0, refused with the plugin's name."""
+    value = float(props.get(name, default))
+    if not value > 0:
+        raise ValueError(f"{plugin}: {name} must be > 0, got {value}")
+    return value

@@ -1,0 +1,71 @@
+"""`dsgen_do`: directional occlusion, AO whose unblocked directions bring the radiance of one fixed
+environment map, (1/pi) integral of V(w) Le(w) cos dw within a world-space radius. RGB.
+
+Parameters
+----------
+radius : float, default 1.0
+    Occluders farther than this (metres) along a ray do not count.
+envmap : string, default "sky"
+    A built-in map name (sky, studio) or an equirectangular .exr / .hdr (the scene's own
+    emitters are not read).
+
+Estimated with AO's cosine-distributed rays and rays importance-sampled from the map, combined by
+the power heuristic: an unbiased estimate of the same integral with far less noise from a sun.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+from dsgen.render import jit
+from dsgen.render.environment import Environment
+from dsgen.render.integrators.base import ReferenceIntegrator, positive
+from dsgen.render.shading import mis_weight, primary_hit
+
+
+def do_radiance(scene: mi.Scene, env: Environment, radius: float):
+    """Radiance function for `film.estimate`: the two-strategy estimator above."""
+
+    def radiance(ray, sampler):
+        si, hit, n = primary_hit(scene, ray)
+
+        def seen(d, pdf_own, pdf_other, active):
+            """Le(d) cos / pi / pdf_own, power-heuristic weighted, if d escapes `radius`."""
+            cos = dr.dot(n, d)
+            active &= cos > 0
+            ray_d = si.spawn_ray(d)
+            ray_d.maxt = jit.scalar(radius)
+            free = active & ~scene.ray_test(ray_d, active)
+            w = mis_weight(pdf_own, pdf_other)
+            return dr.select(free, env.eval(d) * cos * dr.inv_pi * w / pdf_own, 0.0)
+
+        # Two strategies, combined: cosine-distributed rays (AO's) and rays towards bright
+        # parts of the map, so that a small sun does not turn into fireflies.
+        local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d(hit))
+        d_cos = mi.Frame3f(n).to_world(local)
+        pdf_cos = dr.maximum(dr.dot(n, d_cos), 0.0) * dr.inv_pi
+        d_env, pdf_env = env.sample(sampler.next_2d(hit), hit)
+        pdf_env_cos = dr.maximum(dr.dot(n, d_env), 0.0) * dr.inv_pi
+        return seen(d_cos, pdf_cos, env.pdf(d_cos, hit), hit) + seen(
+            d_env, pdf_env, pdf_env_cos, hit & (pdf_env > 0)
+        )
+
+    return radiance
+
+
+class DOIntegrator(ReferenceIntegrator):
+    def __init__(self, props):
+        super().__init__(props)
+        self.radius = positive(props, "radius", 1.0, "dsgen_do")
+        self.envmap = str(props.get("envmap", "sky"))
+        self.env = Environment.from_name(self.envmap)
+
+    def kernel(self, scene):
+        return do_radiance(scene, self.env, self.radius)
+
+    def to_string(self):
+        return f"DOIntegrator[radius={self.radius}, envmap={self.envmap}]"
+
+
+mi.register_integrator("dsgen_do", lambda props: DOIntegrator(props))

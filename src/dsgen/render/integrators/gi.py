@@ -1,0 +1,61 @@
+"""`dsgen_gi`: one diffuse indirect bounce within a world-space radius, before albedo.
+
+Parameters
+----------
+radius : float, default 2.0
+    Bounce rays longer than this (metres) bring no light.
+
+Per sample: the camera ray's hit x, one cosine-distributed bounce ray, and the diffuse direct
+light Ldiff (point light, hard shadow) leaving the point y it hits within `radius`; 0 where it
+hits nothing. Its mean is the indirect irradiance at x over pi.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+from dsgen.render import jit
+from dsgen.render.integrators.base import ReferenceIntegrator, positive
+from dsgen.render.materials import MaterialAt
+from dsgen.render.mitsuba_scene import scene_light, scene_materials
+from dsgen.render.shading import direct_light, facing, primary_hit
+
+
+def gi_radiance(
+    scene: mi.Scene,
+    material_at: MaterialAt,
+    position: mi.Point3f,
+    intensity: mi.Color3f,
+    radius: float,
+):
+    """Radiance function for `film.estimate`: the one-bounce estimator above."""
+
+    def radiance(ray, sampler):
+        si, hit, n = primary_hit(scene, ray)
+        d = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
+        bounce = si.spawn_ray(d)
+        bounce.maxt = jit.scalar(radius)
+        sy = scene.ray_intersect(bounce, hit)
+        found = hit & sy.is_valid()
+        ny = facing(sy.sh_frame.n, -d)
+        mat = material_at(sy, found)
+        _, Ldiff = direct_light(scene, sy, ny, -d, mat, position, intensity, found)
+        return dr.select(found, Ldiff, 0.0)
+
+    return radiance
+
+
+class GIIntegrator(ReferenceIntegrator):
+    def __init__(self, props):
+        super().__init__(props)
+        self.radius = positive(props, "radius", 2.0, "dsgen_gi")
+
+    def kernel(self, scene):
+        return gi_radiance(scene, scene_materials(scene), *scene_light(scene), self.radius)
+
+    def to_string(self):
+        return f"GIIntegrator[radius={self.radius}]"
+
+
+mi.register_integrator("dsgen_gi", lambda props: GIIntegrator(props))
