@@ -60,7 +60,7 @@ def test_he_init_keeps_each_steps_second_moment_and_the_coarse_levels_alive():
     step = DeepShader(32, 1, 32, 2, 3).down[1]  # 32 -> 64 kernels in 2 groups
     y = step(x)  # convolution and leaky ReLU
     assert float(y.detach().pow(2).mean()) == pytest.approx(float(x.pow(2).mean()), rel=0.1)
-    assert float(step.conv.bias.abs().max()) == 0
+    assert float(step.conv.bias.detach().abs().max()) == 0
     rms = {}
     for init in ("he", "torch"):
         torch.manual_seed(1)
@@ -68,7 +68,7 @@ def test_he_init_keeps_each_steps_second_moment_and_the_coarse_levels_alive():
         h = torch.randn(2, 6, 128, 128)
         for n, down in enumerate(net.down):
             h = down(h if n == 0 else torch.nn.functional.avg_pool2d(h, 2))
-        rms[init] = float(h.pow(2).mean().sqrt())
+        rms[init] = float(h.detach().pow(2).mean().sqrt())
     assert rms["he"] > 0.1 and rms["he"] > 5 * rms["torch"], rms
     with pytest.raises(ValueError, match="--init must be one of he, torch"):
         DeepShader(6, 1, 8, 6, 3, init="xavier")
