@@ -4,6 +4,7 @@ of samples, evaluates, shades one sample and exports to ONNX."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -224,6 +225,15 @@ def test_a_run_folder_works_without_its_data_set(datasets, tmp_path):
     ):
         result = cli.invoke(app, list(args))
         assert result.exit_code == 0, result.output
+    os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
+    import cv2
+
+    from dsgen.schema import REFERENCES
+    from dsgen.storage import exr
+
+    shaded = exr.decode([REFERENCES["AO"]], (tmp_path / "o.exr").read_bytes())["AO"]
+    seen = cv2.imread(str(tmp_path / "o.exr"), cv2.IMREAD_UNCHANGED)  # a shade output, too
+    np.testing.assert_array_equal(seen, shaded[..., 0])
     other = tmp_path / "other"
     cfg = tiny(recipe_of(datasets), "ao", views=2, test_views=1, seed=5)
     render_dataset(cfg, other, show_progress=False)
