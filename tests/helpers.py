@@ -44,7 +44,7 @@ def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0
 
     rs = RenderScene(scene)
     textures = TexturePool(np.zeros((0, 1, 1, 3), np.float32) if pool is None else pool)
-    table = MaterialTable(materials, rs.origins, textures)
+    table = MaterialTable(materials, rs.origins, textures, rs.assets)
     attributes = render_attributes(rs, camera, light, table)
     view = SimpleNamespace(camera=camera, light=light, materials=materials, seed=seed)
     return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed))

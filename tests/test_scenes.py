@@ -117,7 +117,7 @@ def test_glb_with_several_geometries_gives_one_object_each(tmp_path):
         transform=trimesh.transformations.translation_matrix([3, 0, 0]),
     )
     scene.export(tmp_path / "two.glb")
-    objects = sorted(load_file(tmp_path / "two.glb", None), key=lambda o: o.name)
+    objects = sorted(load_file(tmp_path / "two.glb"), key=lambda o: o.name)
     assert [o.name for o in objects] == ["two/ball", "two/crate"]
     np.testing.assert_allclose(objects[0].vertices.mean(0), [3, 0, 0], atol=1e-6)  # node transform
 
@@ -136,10 +136,10 @@ def test_mitsuba_xml_meshes_are_imported_with_their_transform(tmp_path, mi):
         "  </shape>\n"
         "</scene>\n"
     )
-    (obj,) = load_file(tmp_path / "scene.xml", None)
+    (obj,) = load_file(tmp_path / "scene.xml")
     assert obj.name == "cube" and len(obj.faces) == 12
     np.testing.assert_allclose(obj.vertices.min(0), [4, 0, -1], atol=1e-6)
     np.testing.assert_allclose(obj.vertices.max(0), [6, 2, 1], atol=1e-6)
     (tmp_path / "bad.xml").write_text("<scene version='3.0.0'><shape type='nope'/></scene>")
     with pytest.raises(SceneError, match="cannot read mesh"):
-        load_file(tmp_path / "bad.xml", None)
+        load_file(tmp_path / "bad.xml")

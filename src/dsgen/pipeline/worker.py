@@ -78,7 +78,8 @@ class TaskRenderer:
         """The sample json's `recipe` of a scene (its file hashed once)."""
         if name not in self._recipe_json:
             recipe = self.job.recipes[name]
-            self._recipe_json[name] = recipes.provenance(recipe.name, recipe.path)
+            scene = self._scenes[name]
+            self._recipe_json[name] = recipes.provenance(recipe.name, recipe.path, scene)
         return self._recipe_json[name]
 
     def render_view(self, task: Task, index: int) -> Sample:
@@ -87,7 +88,7 @@ class TaskRenderer:
         t0 = time.perf_counter()
         view = sample_view(rs.source, index, self.cfg.seed, self.view_cfg, rs.probe, targets)
         t1 = time.perf_counter()
-        table = MaterialTable(view.materials, rs.origins, self.textures)
+        table = MaterialTable(view.materials, rs.origins, self.textures, rs.assets)
         attributes = render_attributes(rs, view.camera, view.light, table)
         t2 = time.perf_counter()
         rng = effect_rng(self.cfg.seed, task.scene, index)

@@ -14,7 +14,7 @@ from dsgen.render import jit
 from dsgen.render.film import pixel_centre_rays
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialAt, MaterialTable, view_materials
-from dsgen.render.shading import direct_light, facing
+from dsgen.render.shading import direct_light, shading_normal
 from dsgen.scene.model import PointLight
 
 
@@ -38,7 +38,7 @@ def gbuffer(
     si = scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent camera rays
     hit = si.is_valid()
     wo = -ray.d
-    n = facing(si.sh_frame.n, wo)
+    n = shading_normal(si, wo)
     mat = material_at(si, hit)
     L, Ldiff = direct_light(scene, si, n, wo, mat, position, intensity, hit)
     zero3 = mi.Vector3f(0.0)

@@ -11,15 +11,28 @@ import numpy as np
 from dsgen.camera import Camera
 from dsgen.render import jit
 from dsgen.render.film import pixel_centre_rays
-from dsgen.scene.model import Scene
+from dsgen.render.materials import AssetTextures
+from dsgen.scene.model import Scene, SceneObject
 
 
-def _mesh(name: str, vertices: np.ndarray, faces: np.ndarray) -> mi.Mesh:
-    """A flat-shaded Mitsuba mesh (no vertex normals: shading normal = geometric normal)."""
-    mesh = mi.Mesh(name, len(vertices), len(faces), has_vertex_normals=False)
+def _mesh(o: SceneObject) -> mi.Mesh:
+    """A Mitsuba mesh of an object: flat shaded (shading normal = geometric normal) unless it
+    has vertex normals, which Mitsuba interpolates; with its UVs where it has them."""
+    smooth, textured = o.normals is not None, o.uv is not None
+    mesh = mi.Mesh(
+        o.name,
+        len(o.vertices),
+        len(o.faces),
+        has_vertex_normals=smooth,
+        has_vertex_texcoords=textured,
+    )
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(np.asarray(vertices, np.float32).ravel())
-    params["faces"] = mi.UInt32(np.asarray(faces, np.uint32).ravel())
+    params["vertex_positions"] = mi.Float(np.asarray(o.vertices, np.float32).ravel())
+    params["faces"] = mi.UInt32(np.asarray(o.faces, np.uint32).ravel())
+    if smooth:
+        params["vertex_normals"] = mi.Float(np.asarray(o.normals, np.float32).ravel())
+    if textured:
+        params["vertex_texcoords"] = mi.Float(np.asarray(o.uv, np.float32).ravel())
     params.update()
     return mesh
 
@@ -29,9 +42,7 @@ class RenderScene:
 
     def __init__(self, scene: Scene):
         self.source = scene
-        shapes = {
-            f"obj{i:05d}": _mesh(o.name, o.vertices, o.faces) for i, o in enumerate(scene.objects)
-        }
+        shapes = {f"obj{i:05d}": _mesh(o) for i, o in enumerate(scene.objects)}
         # Embree's fast mode lets rays through shared triangle edges. Pixel-centre rays hit such
         # edges exactly (a floor quad's diagonal), and so do thin-lens rays converging on them,
         # so every ray uses the robust mode (about 25 % slower).
@@ -46,6 +57,9 @@ class RenderScene:
         self.origins = mi.Point3f(self.rest_origins.astype(np.float32).T)
         """Per-object bounding-box minimum, the origin of its box-mapped texture coordinates."""
         self.probe = RayProbe(self.mi_scene)
+        textured = any(o.texture_mode == "asset" for o in scene.objects)
+        self.assets = AssetTextures(scene.objects) if textured else None
+        """The asset textures of the scene's objects (None: no object uses one)."""
         self._keys = [f"{k}.vertex_positions" for k in shapes]
 
     @contextmanager

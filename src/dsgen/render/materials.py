@@ -12,7 +12,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from dsgen.scene.model import Material
+from dsgen.scene.model import Material, SceneObject
 
 
 @dataclass
@@ -59,10 +59,51 @@ def box_uv(p: mi.Point3f, n: mi.Normal3f, origin: mi.Point3f, tile: mi.Float) ->
     )
 
 
+class AssetTextures:
+    """The base-colour images of a scene's objects with texture = "asset": one bilinear,
+    repeating device texture per distinct image, looked up through each hit's UVs."""
+
+    def __init__(self, objects: list[SceneObject]):
+        self.textures: list[mi.Texture2f] = []
+        seen: dict[str, int] = {}
+        index = []
+        for o in objects:
+            if o.texture_mode != "asset":
+                index.append(-1)
+                continue
+            if o.texture.sha256 not in seen:
+                seen[o.texture.sha256] = len(self.textures)
+                self.textures.append(
+                    mi.Texture2f(
+                        mi.TensorXf(np.ascontiguousarray(o.texture.image, np.float32)),
+                        use_accel=False,
+                        filter_mode=dr.FilterMode.Linear,
+                        wrap_mode=dr.WrapMode.Repeat,
+                    )
+                )
+            index.append(seen[o.texture.sha256])
+        self.index = mi.Int32(np.array(index, np.int32))
+
+    def apply(self, obj: mi.UInt32, uv: mi.Point2f, rdiff: mi.Color3f, active: mi.Bool):
+        """`rdiff` times each hit's texture at its UV (v up: row 0 of an image is v = 1)."""
+        layer = dr.gather(mi.Int32, self.index, obj, active)
+        st = mi.Point2f(uv.x, 1.0 - uv.y)
+        for k, texture in enumerate(self.textures):
+            on = active & (layer == k)
+            rdiff = dr.select(on, rdiff * mi.Color3f(texture.eval(st, on)), rdiff)
+        return rdiff
+
+
 class MaterialTable:
     """One view's materials as device arrays indexed by object."""
 
-    def __init__(self, materials: list[Material], origins: mi.Point3f, textures: TexturePool):
+    def __init__(
+        self,
+        materials: list[Material],
+        origins: mi.Point3f,
+        textures: TexturePool,
+        assets: AssetTextures | None = None,
+    ):
         def col(name):
             return mi.Color3f(np.array([getattr(m, name) for m in materials], np.float32).T)
 
@@ -75,6 +116,7 @@ class MaterialTable:
             raise ValueError("materials use textures but the texture pool is empty")
         self.origins = origins
         self.textures = textures
+        self.assets = assets
 
     def moved(self, origins: mi.Point3f) -> MaterialTable:
         """The same materials on objects whose texture origins moved (textures move along)."""
@@ -83,15 +125,24 @@ class MaterialTable:
         return table
 
     def lookup(
-        self, obj: mi.UInt32, p: mi.Point3f, n: mi.Normal3f, active: mi.Bool
+        self,
+        obj: mi.UInt32,
+        p: mi.Point3f,
+        n: mi.Normal3f,
+        active: mi.Bool,
+        uv: mi.Point2f | None = None,
     ) -> SurfaceMaterial:
-        """Material at surface points `p` with geometric normals `n` on objects `obj`."""
+        """Material at surface points `p` with geometric normals `n` and texture coordinates
+        `uv` on objects `obj`: pool textures box-mapped, asset textures through the UVs."""
         rdiff = dr.gather(mi.Color3f, self.rdiff, obj, active)
         layer = dr.gather(mi.Float, self.texture, obj, active)
         textured = active & (layer >= 0)
         origin = dr.gather(mi.Point3f, self.origins, obj, textured)
+        asset_uv = uv
         uv = box_uv(p, n, origin, dr.gather(mi.Float, self.tile, obj, textured))
         rdiff = dr.select(textured, rdiff * self.textures.eval(layer, uv, textured), rdiff)
+        if self.assets is not None and asset_uv is not None:
+            rdiff = self.assets.apply(obj, asset_uv, rdiff, active)
         return SurfaceMaterial(
             rdiff,
             dr.gather(mi.Color3f, self.rspec, obj, active),
@@ -104,6 +155,6 @@ def view_materials(rs, table: MaterialTable) -> MaterialAt:
     """The MaterialAt of a dsgen view: its table, by the object index of each hit of `rs`."""
 
     def at(si: mi.SurfaceInteraction3f, active: mi.Bool) -> SurfaceMaterial:
-        return table.lookup(rs.object_index(si), si.p, si.n, active)
+        return table.lookup(rs.object_index(si), si.p, si.n, active, si.uv)
 
     return at

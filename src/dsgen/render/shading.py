@@ -27,11 +27,28 @@ def facing(n: mi.Vector3f, wo: mi.Vector3f) -> mi.Vector3f:
     return dr.select(dr.dot(n, wo) < 0, -n, n)
 
 
+HORIZON = 1e-3
+"""How far above the horizon (cosine to the viewer) a bent shading normal ends."""
+
+
+def shading_normal(si: mi.SurfaceInteraction3f, wo: mi.Vector3f) -> mi.Vector3f:
+    """The unit shading normal seen from direction `wo`: the interpolated normal (the geometric
+    one on flat meshes) on the side of the surface that faces `wo`; where an interpolated normal
+    still faces away (a smooth mesh at its silhouette, which a rasterizer would show facing
+    away), it is bent towards `wo` to just above the horizon. So N . wo > 0, and Ns . Ps < 0,
+    at every visible point, by this rule."""
+    ng = facing(si.n, wo)
+    ns = si.sh_frame.n
+    ns = dr.select(dr.dot(ns, ng) < 0, -ns, ns)
+    d = dr.dot(ns, wo)
+    return dr.select(d <= 0, dr.normalize(ns + (HORIZON - d) * wo), ns)
+
+
 def primary_hit(scene: mi.Scene, ray: mi.Ray3f):
     """(si, hit, n) of camera rays: the coherent first intersection, whether there is one, and
-    its shading normal facing the camera."""
+    its shading normal facing the camera (`shading_normal`)."""
     si = scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent: ~5x faster here
-    return si, si.is_valid(), facing(si.sh_frame.n, -ray.d)
+    return si, si.is_valid(), shading_normal(si, -ray.d)
 
 
 def mis_weight(pdf_own: mi.Float, pdf_other: mi.Float) -> mi.Float:

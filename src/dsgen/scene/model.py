@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,14 +33,41 @@ class Material:
 
 
 @dataclass(frozen=True)
+class AssetTexture:
+    """An asset's base-colour image: (H, W, 3) float32 linear RGB (row 0 at the top), and the
+    file it came from with its sha256 (a sample's json names them)."""
+
+    image: np.ndarray
+    path: str
+    sha256: str
+
+
+TEXTURE_MODES = ("random", "asset", "none")
+"""Where an object's Rdiff texture comes from: the procedural pool, box-mapped with the view's
+chance (the paper's protocol); the asset's own image through its UVs; or none."""
+
+
+@dataclass(frozen=True)
 class SceneObject:
-    """One object (one material): float64 vertices (N, 3) in world space, int faces (M, 3)."""
+    """One object (one material): float64 vertices (N, 3) in world space, int faces (M, 3), and
+    what an asset brings: unit shading normals (N, 3) per vertex (None: flat shaded), texture
+    coordinates (N, 2) (u right, v up, as OBJ and glTF after its flip) and a base-colour image."""
 
     name: str
     vertices: np.ndarray
     faces: np.ndarray
     material: Material | None = None
-    """A fixed material from the recipe; None means sampled per view."""
+    """A fixed material (the recipe's, or the asset's with material = "asset"); None means
+    sampled per view."""
+    normals: np.ndarray | None = None
+    uv: np.ndarray | None = None
+    texture: AssetTexture | None = None
+    texture_mode: str = "random"
+    """One of TEXTURE_MODES; "asset" needs `uv` and `texture`."""
+
+    def moved(self, vertices: np.ndarray, normals: np.ndarray | None) -> SceneObject:
+        """This object with new vertex positions and normals (an axis change)."""
+        return dataclasses.replace(self, vertices=vertices, normals=normals)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,17 @@ from pathlib import Path
 
 import numpy as np
 
-from dsgen.scene.model import CameraSpec, Material, PointLight, Scene, SceneError, SceneObject
+from dsgen.scene.meshes import MATERIAL_MODES, NORMAL_MODES, Import
+from dsgen.scene.model import (
+    TEXTURE_MODES,
+    CameraSpec,
+    Material,
+    PointLight,
+    Scene,
+    SceneError,
+    SceneObject,
+)
+from dsgen.scene.normals import CREASE_DEG
 from dsgen.seeds import scene_key
 
 SCENE_SPLITS = ("train", "test")
@@ -25,10 +35,11 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 
 @dataclass(frozen=True)
 class MeshEntry:
-    """A mesh file of a recipe, path relative to the recipe, optional fixed material."""
+    """A mesh file of a recipe (path relative to the recipe, or inside an installed package) and
+    how it is imported: normals, material, texture."""
 
     path: Path
-    material: Material | None = None
+    how: Import = Import()
 
 
 @dataclass(frozen=True)
@@ -124,12 +135,44 @@ def _read(path: Path) -> dict:
     return d
 
 
+MESH_KEYS = ("path", "package", "material", "texture", "normals", "crease")
+
+
 def _mesh(m: dict, path: Path, i: int) -> MeshEntry:
-    """A [[mesh]] entry; its path is relative to the recipe's folder."""
+    """A [[mesh]] entry: its file relative to the recipe's folder, or to an installed Python
+    package's (`package = "pybullet_data"`), and how to import it."""
+    where = f"{path}: mesh {i}"
+    if unknown := set(m) - set(MESH_KEYS):
+        raise SceneError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(MESH_KEYS)}")
     if "path" not in m:
-        raise SceneError(f"{path}: mesh {i} has no 'path'")
-    mat = _material(m["material"], f"{path}: mesh {i} material") if "material" in m else None
-    return MeshEntry(path.parent / m["path"], mat)
+        raise SceneError(f"{where} has no 'path'")
+    folder = _package_folder(m["package"], where) if "package" in m else path.parent
+    material = m.get("material", "random")
+    if isinstance(material, dict):
+        material = _material(material, f"{where} material")
+    elif material not in MATERIAL_MODES:
+        raise SceneError(
+            f"{where}: material must be a table or one of {MATERIAL_MODES}, got {material!r}"
+        )
+    choices = {"texture": TEXTURE_MODES, "normals": NORMAL_MODES}
+    for key, known in choices.items():
+        if m.get(key, known[0]) not in known:
+            raise SceneError(f"{where}: {key} must be one of {known}, got {m[key]!r}")
+    crease = m.get("crease", CREASE_DEG)
+    if not isinstance(crease, int | float) or not 0 <= crease <= 180:
+        raise SceneError(f"{where}: crease must be in [0, 180] degrees, got {crease!r}")
+    how = Import(material, m.get("texture", "random"), m.get("normals", "file"), float(crease))
+    return MeshEntry(folder / m["path"], how)
+
+
+def _package_folder(name: str, where: str) -> Path:
+    """The folder of an installed Python package (data packages such as pybullet_data)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(name) if isinstance(name, str) and name else None
+    if spec is None or not spec.submodule_search_locations:
+        raise SceneError(f"{where}: package {name!r} is not installed (pip install {name})")
+    return Path(list(spec.submodule_search_locations)[0])
 
 
 def _camera(c: dict, path: Path, i: int, up_axis: str) -> CameraSpec:
@@ -154,17 +197,26 @@ def _light(d: dict, path: Path) -> PointLight:
     )
 
 
-def provenance(name: str, path: Path) -> dict:
+def provenance(name: str, path: Path, scene: Scene | None = None) -> dict:
     """How a sample names its recipe, the same on every machine: its name, its path relative to
     the built-in scenes folder (a user's recipe: the path as given) and the file's sha256 (None
-    only for a data set upgraded from format 1 whose recipe file is gone)."""
+    only for a data set upgraded from format 1 whose recipe file is gone); with the loaded
+    `scene`, the asset textures its objects use (file name and sha256, by object)."""
     path = Path(path)
     try:
         shown = path.resolve().relative_to(builtin_dir().resolve()).as_posix()
     except ValueError:
         shown = path.as_posix()
     digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
-    return {"name": name, "path": shown, "sha256": digest}
+    out = {"name": name, "path": shown, "sha256": digest}
+    textures = {
+        o.name: {"file": Path(o.texture.path).name, "sha256": o.texture.sha256}
+        for o in (scene.objects if scene else [])
+        if o.texture_mode == "asset"
+    }
+    if textures:
+        out["textures"] = textures
+    return out
 
 
 def _to_world(recipe: Recipe, points) -> tuple[float, float, float]:
@@ -211,10 +263,14 @@ def load(recipe: Recipe) -> Scene:
     else:
         objects = []
         for entry in recipe.meshes:
-            objects += mesh_io.load_file(entry.path, entry.material)
+            objects += mesh_io.load_file(entry.path, entry.how)
     if recipe.up_axis == "z":
         objects = [
-            SceneObject(o.name, o.vertices @ Z_UP_TO_Y_UP.T, o.faces, o.material) for o in objects
+            o.moved(
+                o.vertices @ Z_UP_TO_Y_UP.T,
+                None if o.normals is None else o.normals @ Z_UP_TO_Y_UP.T,
+            )
+            for o in objects
         ]
     if not objects or sum(len(o.faces) for o in objects) == 0:
         raise SceneError(f"scene {recipe.name!r} ({recipe.path}) has no triangles")

@@ -69,7 +69,7 @@ def procedural_pool(count: int = 28, seed: int = 0, size: int = SIZE) -> np.ndar
     return out
 
 
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
@@ -86,7 +86,7 @@ def load_folder(folder: Path, size: int = SIZE) -> np.ndarray:
             img = Image.open(p).convert("RGB").resize((size, size), Image.Resampling.BILINEAR)
         except (OSError, ValueError, Image.DecompressionBombError) as e:
             raise ValueError(f"--textures: cannot read image '{p}' ({e})") from e
-        out[i] = _srgb_to_linear(np.asarray(img, np.float32) / 255.0)
+        out[i] = srgb_to_linear(np.asarray(img, np.float32) / 255.0)
     return out
 
 

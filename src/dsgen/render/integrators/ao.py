@@ -17,6 +17,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from dsgen.render.shading import shading_normal
+
 WEIGHTINGS = ("cosine", "uniform")
 """The plugin's `weighting` values (validated here: the renderer knows no effect)."""
 
@@ -57,7 +59,7 @@ class AOIntegrator(mi.SamplingIntegrator):
     def sample(self, scene, sampler, ray, medium=None, active=True):
         si = scene.ray_intersect(mi.Ray3f(ray), mi.RayFlags.All, True, active)  # coherent
         hit = active & si.is_valid()
-        n = dr.select(dr.dot(si.sh_frame.n, ray.d) > 0, -si.sh_frame.n, si.sh_frame.n)
+        n = shading_normal(si, -ray.d)
         visible = occlusion(scene, si, n, sampler, self.radius, self.weighting == "cosine", hit)
         return mi.Color3f(dr.select(hit, visible, 1.0)), True, []
 

@@ -19,7 +19,7 @@ from dsgen.render import jit
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
 from dsgen.render.materials import MaterialAt
 from dsgen.render.mitsuba_scene import scene_light, scene_materials
-from dsgen.render.shading import direct_light, facing, primary_hit
+from dsgen.render.shading import direct_light, primary_hit, shading_normal
 
 
 def gi_radiance(
@@ -38,7 +38,7 @@ def gi_radiance(
         bounce.maxt = jit.scalar(radius)
         sy = scene.ray_intersect(bounce, hit)
         found = hit & sy.is_valid()
-        ny = facing(sy.sh_frame.n, -d)
+        ny = shading_normal(sy, -d)
         mat = material_at(sy, found)
         _, Ldiff = direct_light(scene, sy, ny, -d, mat, position, intensity, found)
         return dr.select(found, Ldiff, 0.0)
