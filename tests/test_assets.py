@@ -261,3 +261,20 @@ def test_a_mitsuba_xml_scene_keeps_normals_uvs_and_its_bitmap(tmp_path, mi):
     assert m.mean() > 0.1
     np.testing.assert_allclose(ours["Ns"][m], theirs[..., 0:3][m], atol=2e-3)
     np.testing.assert_allclose(ours["Rdiff"][m], theirs[..., 3:6][m], atol=2e-3)
+
+
+def test_texture_modes_are_chosen_independently_of_materials(tmp_path):
+    """material = "asset" with texture = "random" keeps the asset's colours under pool
+    textures drawn per view; a fixed table keeps no texture unless asked, as before."""
+    from dsgen.views import ViewConfig, view_material
+
+    cfg = ViewConfig(textures=4, texture_prob=1.0)
+    rng = np.random.default_rng(0)
+    (asset,) = load(tmp_path, "a", SPHERE + 'material = "asset"\ntexture = "random"').objects
+    m = view_material(asset, rng, cfg)
+    assert m.texture >= 0 and m.rdiff == asset.material.rdiff
+    table = SPHERE + "material = { rdiff = [0.2, 0.3, 0.4] }"
+    (fixed,) = load(tmp_path, "b", table).objects
+    assert fixed.texture_mode == "none" and view_material(fixed, rng, cfg).texture == -1
+    (randomised,) = load(tmp_path, "c", SPHERE).objects
+    assert randomised.texture_mode == "random" and randomised.material is None

@@ -178,3 +178,25 @@ def test_interiors_are_enclosed_with_room_for_cameras(name: str, seed: int) -> N
     walls = np.array([m.bounds for n, m in by_name.items() if n.startswith("wall")])
     assert walls[:, 1, 1].min() >= 2.5
     assert has_clear_square(meshes)
+
+
+def test_generated_curved_parts_are_smooth_and_edges_stay_hard():
+    """Generated meshes get smooth normals with a 30-degree crease: a sphere's are radial
+    within 1 degree, a cylinder's sides radial and its caps axial (the rim stays a hard edge),
+    and a box stays flat shaded (no vertex normals)."""
+    from dsgen.scene.meshes import from_trimeshes
+
+    sphere = trimesh.creation.icosphere(3, 1.0)
+    cylinder = trimesh.creation.cylinder(radius=0.5, height=2.0, sections=32)
+    box = trimesh.creation.box((1, 2, 3))
+    s, c, b = from_trimeshes([sphere, cylinder, box], None, "test")
+    assert b.normals is None
+    radial = s.vertices / np.linalg.norm(s.vertices, axis=1, keepdims=True)
+    assert np.degrees(np.arccos(np.clip((s.normals * radial).sum(1), -1, 1))).max() < 1.0
+    on_cap = np.isclose(np.abs(c.normals[:, 2]), 1.0)
+    np.testing.assert_allclose(np.abs(c.vertices[on_cap, 2]), 1.0)  # cap normals on the caps
+    side = ~on_cap
+    assert np.abs(c.normals[side, 2]).max() < 1e-9  # side normals horizontal ...
+    xy = c.vertices[side, :2] / np.linalg.norm(c.vertices[side, :2], axis=1, keepdims=True)
+    np.testing.assert_allclose(c.normals[side, :2], xy, atol=1e-9)  # ... and radial
+    assert len(c.vertices) > len(cylinder.vertices)  # rim vertices split at the crease

@@ -120,19 +120,27 @@ def sample_material(rng: np.random.Generator, cfg: ViewConfig) -> Material:
     rdiff = rng.uniform(0.05, 1.0, 3) * (1.0 - rspec)
     rgloss = float(np.exp(rng.uniform(np.log(2.0), np.log(256.0))))
     rscatt = np.exp(rng.uniform(np.log(0.002), np.log(0.05))) * rng.uniform(0.3, 1.0, 3)
-    texture = -1
-    if cfg.textures and rng.random() < cfg.texture_prob:
-        texture = int(rng.integers(cfg.textures))
-    tile = float(np.exp(rng.uniform(np.log(0.3), np.log(3.0))))
+    texture, tile = sample_texture(rng, cfg)
     return Material(_floats(rdiff), _floats(rspec), rgloss, _floats(rscatt), texture, tile)
 
 
+def sample_texture(rng: np.random.Generator, cfg: ViewConfig) -> tuple[int, float]:
+    """A pool texture (-1: none) with the view's chance, and its box-mapping period (m)."""
+    texture = -1
+    if cfg.textures and rng.random() < cfg.texture_prob:
+        texture = int(rng.integers(cfg.textures))
+    return texture, float(np.exp(rng.uniform(np.log(0.3), np.log(3.0))))
+
+
 def view_material(o: SceneObject, rng: np.random.Generator, cfg: ViewConfig) -> Material:
-    """An object's material in one view: its fixed one, or a sampled one whose pool texture is
-    kept only for texture = "random" (the draws are made either way, so the other objects'
-    materials do not depend on it)."""
+    """An object's material in one view: its fixed one (with a pool texture drawn per view for
+    texture = "random"), or a sampled one whose pool texture is kept only for texture =
+    "random" (drawn either way, so the other objects' materials do not depend on it)."""
     if o.material is not None:
-        return o.material
+        if o.texture_mode != "random":
+            return o.material
+        texture, tile = sample_texture(rng, cfg)
+        return dataclasses.replace(o.material, texture=texture, tile=tile)
     m = sample_material(rng, cfg)
     return m if o.texture_mode == "random" else dataclasses.replace(m, texture=-1)
 

@@ -65,7 +65,7 @@ def camera_space(arrays: dict[str, np.ndarray], camera: Camera) -> dict[str, np.
     arrays["Ps"] = ((arrays.pop("p") - origin) @ R) * mask
     arrays["Ns"] = arrays["Nw"] @ R
     arrays["Ds"] = arrays["Ps"][..., 2:3].copy()
-    return {k: v.astype(np.float32) for k, v in arrays.items()}
+    return {k: v.astype(np.float32, copy=False) for k, v in arrays.items()}
 
 
 def render_attributes(

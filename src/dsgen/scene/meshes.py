@@ -29,8 +29,9 @@ class Import:
 
     material: Material | str = "random"
     """A fixed Material, "random" (sampled per view) or "asset" (the file's own)."""
-    texture: str = "random"
-    """One of model.TEXTURE_MODES."""
+    texture: str | None = None
+    """One of model.TEXTURE_MODES; None: "random" with material = "random", the asset's own
+    with material = "asset" (where it has one, else "none"), "none" with a fixed table."""
     normals: str = "file"
     """One of NORMAL_MODES."""
     crease: float = smoothing.CREASE_DEG
@@ -178,32 +179,48 @@ def finish(part: Part, how: Import, where: str) -> SceneObject:
             raise SceneError(f"{where}: mesh {part.name!r} has zero or non-finite vertex normals")
         n = n / length
     material = how.material if isinstance(how.material, Material) else None
+    texture_mode = how.texture or default_texture(how.material, part, uv)
     if how.material == "asset":
         material = part.material or Material((0.5, 0.5, 0.5), (0.0, 0.0, 0.0), 1.0)
-        if how.texture != "asset" and part.texture is not None:
+        if texture_mode != "asset" and part.texture is not None:
             material = dataclasses.replace(material, rdiff=part.untextured)
-    if how.texture == "asset" and (part.texture is None or uv is None):
+    if texture_mode == "asset" and (part.texture is None or uv is None):
         raise SceneError(
             f"{where}: mesh {part.name!r} has no base-colour texture with UVs; "
             'use texture = "random" or "none"'
         )
-    texture = part.texture if how.texture == "asset" else None
-    return SceneObject(part.name, v, f, material, n, uv, texture, how.texture)
+    texture = part.texture if texture_mode == "asset" else None
+    return SceneObject(part.name, v, f, material, n, uv, texture, texture_mode)
+
+
+def default_texture(material: Material | str, part: Part, uv) -> str:
+    """The texture mode a mesh entry gets when it names none (see Import.texture)."""
+    if material == "random":
+        return "random"
+    if material == "asset" and part.texture is not None and uv is not None:
+        return "asset"
+    return "none"
 
 
 def from_trimeshes(
     meshes: list[trimesh.Trimesh], material: Material | None, where: str
 ) -> list[SceneObject]:
-    """SceneObjects from generated trimesh meshes (flat shaded), one object each, dropping
-    empty ones."""
+    """SceneObjects from generated trimesh meshes, one object each, dropping empty ones: curved
+    parts (spheres, cylinders, cones, boulders, trunks) get smooth normals with creases at the
+    crease angle; a mesh of hard edges only (a box) stays flat shaded."""
     objects = []
     for i, m in enumerate(meshes):
         v = np.asarray(m.vertices, dtype=np.float64)
         f = np.asarray(m.faces, dtype=np.int64).reshape(-1, 3)
         name = str(m.metadata.get("name", f"object_{i:03d}"))
         _check(name, v, f, where)
-        if len(f):
+        if not len(f):
+            continue
+        faces, normals, source = smoothing.smooth(v, f)
+        if smoothing.is_flat(v[source], faces, normals):
             objects.append(SceneObject(name, v, f, material))
+        else:
+            objects.append(SceneObject(name, v[source], faces, material, normals))
     return objects
 
 

@@ -76,3 +76,10 @@ def smooth(
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     source = faces.ravel()[first]
     return inverse.reshape(-1, 3), corners[first], source
+
+
+def is_flat(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> bool:
+    """Whether per-vertex `normals` of a mesh are its face normals at every corner (a mesh of
+    hard edges only, such as a box, which stays flat shaded)."""
+    fn = face_normals(vertices, faces)
+    return bool(np.abs(normals[faces] - fn[:, None]).max() < 1e-6)

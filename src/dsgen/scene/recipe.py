@@ -156,12 +156,12 @@ def _mesh(m: dict, path: Path, i: int) -> MeshEntry:
         )
     choices = {"texture": TEXTURE_MODES, "normals": NORMAL_MODES}
     for key, known in choices.items():
-        if m.get(key, known[0]) not in known:
+        if key in m and m[key] not in known:
             raise SceneError(f"{where}: {key} must be one of {known}, got {m[key]!r}")
     crease = m.get("crease", CREASE_DEG)
     if not isinstance(crease, int | float) or not 0 <= crease <= 180:
         raise SceneError(f"{where}: crease must be in [0, 180] degrees, got {crease!r}")
-    how = Import(material, m.get("texture", "random"), m.get("normals", "file"), float(crease))
+    how = Import(material, m.get("texture"), m.get("normals", "file"), float(crease))
     return MeshEntry(folder / m["path"], how)
 
 
