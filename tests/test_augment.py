@@ -17,7 +17,7 @@ import trimesh
 
 from dsgen import augment
 from dsgen.camera import Camera, look_at, project
-from dsgen.effects import EFFECTS
+from dsgen.effects import RENDERED
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.storage.shards import read_samples, sha256
@@ -42,7 +42,7 @@ def rendered(recipe, tmp_path_factory, mi):
 
     out = {}
     root = tmp_path_factory.mktemp("effects")
-    for name in EFFECTS:
+    for name in RENDERED:
         cfg = tiny(
             recipe,
             name,
@@ -67,7 +67,7 @@ def finite_difference_normals(Ps: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", augment.ALL_EIGHT)
-@pytest.mark.parametrize("effect", list(EFFECTS))
+@pytest.mark.parametrize("effect", list(RENDERED))
 def test_every_transform_is_a_valid_rendering(rendered, effect, name):
     arrays, reference, meta = rendered[effect]
     ref_name = meta["reference"]

@@ -18,7 +18,7 @@ from dsgen import timing
 from dsgen.baselines import BASELINES, BaselineSpec, Frame, for_effect, get_baseline
 from dsgen.baselines.common import pixel_centres, project
 from dsgen.cli import app
-from dsgen.effects import EFFECTS
+from dsgen.effects import EFFECTS, RENDERED
 from dsgen.evaluate import method, score
 from dsgen.loader import ShardDataset
 from dsgen.storage import manifest
@@ -57,7 +57,7 @@ def _frame(ds, n: int | None = None) -> tuple[Frame, list[np.ndarray]]:
 
 
 def test_every_effect_has_a_classic_shader():
-    assert {s.effect for s in CLASSIC} >= set(EFFECTS)
+    assert {s.effect for s in CLASSIC} >= set(RENDERED)
 
 
 @pytest.mark.parametrize("spec", CLASSIC, ids=lambda s: s.name)

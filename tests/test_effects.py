@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from dsgen import sample
 from dsgen.cli import app
-from dsgen.effects import EFFECTS, get_effect
+from dsgen.effects import EFFECTS, RENDERED, get_effect
 from dsgen.effects.base import Range, make_params
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage.shards import read_samples
@@ -36,7 +36,7 @@ def exr_channels(data: bytes) -> list[str]:
     )
 
 
-@pytest.mark.parametrize("name", list(EFFECTS))
+@pytest.mark.parametrize("name", list(RENDERED))
 @pytest.mark.parametrize("which", ["inputs", "all"])
 def test_every_effect_renders_a_shard_with_its_declared_channels(mi, recipe, tmp_path, name, which):
     from dsgen.pipeline.run import render_dataset
@@ -112,7 +112,7 @@ def test_bad_effect_parameters_fail_with_one_line(recipe, tmp_path, args, messag
 def test_effects_command_lists_every_effect_and_its_parameters():
     result = CliRunner().invoke(app, ["effects"])
     assert result.exit_code == 0
-    for name in EFFECTS:
+    for name in RENDERED:
         assert f"\n{name} " in "\n" + result.output
     assert "--param coc=0:16" in result.output and "--param radius=1.0" in result.output
 

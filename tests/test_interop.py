@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from dsgen.cli import app
-from dsgen.effects import EFFECTS
+from dsgen.effects import RENDERED
 from dsgen.sample import decode
 from dsgen.schema import ATTRIBUTES, REFERENCES
 from dsgen.storage import exr
@@ -38,7 +38,7 @@ def shards(tmp_path_factory, mi):
 
     root = tmp_path_factory.mktemp("interop")
     out = {}
-    for name in EFFECTS:
+    for name in RENDERED:
         params = {"moving": "1", "length": "6"} if name == "mb" else {}
         cfg = tiny(("courtyard",), name, res=20, attributes="all", params=params)
         render_dataset(cfg, root / name, show_progress=False)
@@ -51,7 +51,7 @@ def shards(tmp_path_factory, mi):
     return out
 
 
-@pytest.mark.parametrize("effect", sorted(EFFECTS))
+@pytest.mark.parametrize("effect", sorted(RENDERED))
 def test_opencv_reads_every_reference_as_its_image(shards, effect):
     import cv2
 
@@ -66,7 +66,7 @@ def test_opencv_reads_every_reference_as_its_image(shards, effect):
     assert reference.max() > 0
 
 
-@pytest.mark.parametrize("effect", sorted(EFFECTS))
+@pytest.mark.parametrize("effect", sorted(RENDERED))
 def test_pyexr_and_openexr_channel_groups_read_every_buffer_right(shards, effect):
     """pyexr reads each attribute as its layer (X Y Z, R G B in order); OpenEXR's grouping sees
     colour layers as RGB and the reference as the image; no attribute channel is a bare colour

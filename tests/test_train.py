@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from dsgen import augment
-from dsgen.effects import EFFECTS
+from dsgen.effects import EFFECTS, RENDERED
 from dsgen.loader import ShardDataset, examples
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
@@ -33,14 +33,14 @@ def datasets(recipe, tmp_path_factory, mi):
 
     root = tmp_path_factory.mktemp("trds")
     out = {}
-    for name in EFFECTS:
+    for name in RENDERED:
         cfg = tiny(recipe, name, views=4, test_views=2, val_fraction=0.25, shard_size=2)
         render_dataset(cfg, root / name, show_progress=False)
         out[name] = root / name
     return out
 
 
-@pytest.mark.parametrize("name", list(EFFECTS))
+@pytest.mark.parametrize("name", list(RENDERED))
 def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
     cfg = TrainConfig(
         data=str(datasets[name]),

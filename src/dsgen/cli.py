@@ -20,7 +20,11 @@ app = typer.Typer(
     context_settings=HELP,
 )
 scenes_app = typer.Typer(help="The scene recipes.", no_args_is_help=True, context_settings=HELP)
+ingest_app = typer.Typer(
+    help="Data sets from captured data.", no_args_is_help=True, context_settings=HELP
+)
 app.add_typer(scenes_app, name="scenes")
+app.add_typer(ingest_app, name="ingest")
 
 
 def parse_params(items: list[str]) -> dict[str, str]:
@@ -246,6 +250,9 @@ def augment_cmd(
     allow_env_flips: Annotated[
         bool, _opt("Flip ibl/do data although the map is not mirrored.")
     ] = False,
+    allow_capture_transforms: Annotated[
+        bool, _opt("Rotate and flip captured (rs) data although its light is fixed to the camera.")
+    ] = False,
     executor: Annotated[str, _opt("local, or ray: one Ray task per shard.")] = "local",
     address: Annotated[str | None, _opt("Ray cluster address (e.g. auto).")] = None,
 ):
@@ -254,7 +261,10 @@ def augment_cmd(
     from dsgen.datasets import augment_dataset
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
-    meta = augment_dataset(dataset, out, transforms, allow_env_flips, True, executor, address)
+    meta = augment_dataset(
+        dataset, out, transforms, allow_env_flips, True, executor, address,
+        allow_capture_transforms,
+    )  # fmt: skip
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"augmented {out or dataset}: {counts} samples ({', '.join(transforms)})")
 
@@ -572,6 +582,44 @@ def write_envmaps(
             f"render reads built-in maps from {builtin_dir()}; use these with "
             f"DSGEN_ENVMAPS={folder} or --envmap {folder}/sky.exr"
         )
+
+
+@ingest_app.command("rgbd")
+@errors
+@config_options("dsgen.ingest", "IngestConfig", exclude=("src", "test"))
+def ingest_rgbd(
+    src: Annotated[
+        Path, typer.Argument(help="A TUM-style sequence, rgb/ + depth/, or a folder of them.")
+    ],
+    out: Annotated[Path, _opt("The data set folder (new, or an interrupted ingest to resume).")],
+    fields: dict,
+    test: Annotated[list[str] | None, _opt("A sequence for the test split (repeatable).")] = None,
+):
+    """RGB-D frames as a Real Shading (rs) data set: Ps, Ns, Ds, mask from the depth, the
+    photograph as the reference."""
+    from dsgen.ingest import IngestConfig, ingest
+
+    meta = ingest(IngestConfig(src=str(src), test=tuple(test or ()), **fields), out)
+    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
+    typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")
+
+
+@app.command("export-rgbd")
+@errors
+def export_rgbd_cmd(
+    dataset: Annotated[Path, typer.Argument(help="A rendered data set with --attributes all.")],
+    out: Annotated[Path, _opt("A new folder: one TUM-style sequence per scene.")],
+    colour: Annotated[str, _opt("The colour: a stored buffer (L, Ldiff, ...) or reference.")] = "L",
+    exposure: Annotated[float, _opt("Colour scale before the 8-bit sRGB encoding.")] = 1.0,
+    depth_scale: Annotated[
+        float, _opt("16-bit depth units per metre (1000: mm, up to 65 m; TUM's 5000: 13 m).")
+    ] = 1000.0,
+):
+    """Write a rendered data set as RGB-D captures (to mix with captured data, or test ingest)."""
+    from dsgen.ingest import export_rgbd
+
+    n = export_rgbd(dataset, out, colour, exposure, depth_scale)
+    typer.echo(f"wrote {n} frames to {out}")
 
 
 @scenes_app.command("list")

@@ -58,6 +58,7 @@ def augment_dataset(
     show_progress: bool = True,
     executor: str = "local",
     address: str | None = None,
+    allow_capture_transforms: bool = False,
 ) -> dict:
     """Write every transform of every base sample; in place (new `-aug` shards) or into `out`,
     shard by shard here or as one Ray task per shard (`executor='ray'`).
@@ -73,6 +74,13 @@ def augment_dataset(
         augment.matrix(name)
     spec = get_effect(meta["effect"])
     flips = [t for t in transforms if np.linalg.det(augment.matrix(t)) < 0]
+    moved = [t for t in transforms if t != "id"]
+    if moved and spec.captured and not allow_capture_transforms:
+        raise ValueError(
+            f"effect {spec.name!r} is captured under light fixed in camera space: rotations and "
+            f"flips ({', '.join(moved)}) would move the light relative to the content; pass "
+            "--allow-capture-transforms to augment anyway"
+        )
     if flips and spec.bakes_environment and not allow_env_flips:
         raise ValueError(
             f"effect {spec.name!r} bakes a fixed environment map: flips ({', '.join(flips)}) "

@@ -128,6 +128,11 @@ class TrainConfig:
         if self.augment not in ("auto", "none", "online"):
             raise ValueError(f"--augment must be auto, none or online, got {self.augment!r}")
         baked = meta.get("augmentation")
+        if spec.captured and self.augment == "online":
+            raise ValueError(
+                f"--augment online: '{self.data}' is captured ({spec.name}), its light fixed in "
+                "camera space; a rotated or flipped image would move it (use --augment none)"
+            )
         if baked and self.augment == "online":
             raise ValueError(
                 f"--augment online: '{self.data}' is augmented already "
@@ -163,7 +168,9 @@ class TrainConfig:
             shape,
             data=str(Path(self.data).resolve()),
             lr=self.lr or LEARNING_RATES[self.optimiser],
-            augment=("none" if baked else "online") if self.augment == "auto" else self.augment,
+            augment=("none" if baked or spec.captured else "online")
+            if self.augment == "auto"
+            else self.augment,
         )
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dsgen.effects import aa, ao, dof, gi, ibl, mb, multi, sss
+from dsgen.effects import aa, ao, dof, gi, ibl, mb, multi, rs, sss
 from dsgen.effects import do as do_
 from dsgen.effects.base import EffectSpec
 
@@ -18,8 +18,11 @@ EFFECTS: dict[str, EffectSpec] = {
         multi.SPEC,
         ibl.SPEC,
         do_.SPEC,
+        rs.SPEC,
     )
 }
+RENDERED = {name: spec for name, spec in EFFECTS.items() if not spec.captured}
+"""The effects `dsgen render` renders (rs is captured: `dsgen ingest`)."""
 
 
 def get_effect(name: str) -> EffectSpec:

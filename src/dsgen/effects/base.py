@@ -163,6 +163,9 @@ class EffectSpec:
     """True for effects whose reference bakes a fixed environment map (flips are refused)."""
     fills: tuple[str, ...] = ()
     """Schema buffers that this effect, not the attribute pass, fills."""
+    captured: bool = False
+    """Captured data (`dsgen ingest`), not rendered: render refuses it, and its lighting is fixed
+    in camera space, so augmentation refuses rotations and flips."""
 
     @property
     def layout(self) -> Layout:

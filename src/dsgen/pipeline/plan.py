@@ -68,6 +68,8 @@ class RenderConfig:
     def resolved(self) -> RenderConfig:
         """This config with effect defaults filled in and every value checked."""
         spec = get_effect(self.effect)
+        if spec.captured:
+            spec.make_renderer(spec.params())  # its one-line refusal, pointing to ingest
         for name, value, low in (
             ("views", self.views, 1),
             ("test-views", self.test_views, 0),

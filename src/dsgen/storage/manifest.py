@@ -58,7 +58,7 @@ def write(
     manifest = {
         "format": FORMAT,
         "effect": config["effect"],
-        "resolution": [config["res"], config["res"]],
+        "resolution": config.get("resolution") or [config["res"], config["res"]],
         "spp": {
             "train": config["spp"],
             "val": config.get("val_spp", config["spp"]),

@@ -1,0 +1,472 @@
+"""`dsgen ingest rgbd`: RGB-D captures as data sets of effect rs (Real Shading), and `dsgen
+export-rgbd`, the other way, for round trips and for mixing rendered with captured data.
+
+Layouts: a TUM RGB-D sequence (`rgb.txt`, `depth.txt`, 8-bit colour, 16-bit PNG depth in units of
+1 / depth_scale metres), or a folder with `rgb/*.png` and `depth/*.png|.exr|.npy` (PNG: units,
+EXR and NPY: metres, or disparities with `disparity`) matched by name. SRC is one sequence or a
+folder of them. Intrinsics are OpenCV's (pixel centres at integer coordinates), from
+--intrinsics or an `intrinsics.json` ({"fx", "fy", "cx", "cy"}) in the sequence or SRC.
+
+Per frame: colour sRGB to linear (the reference); depth in metres (disparity d: f B / (d +
+doffs)); Ps by back-projection in dsgen's camera space (OpenCV axes, K with pixel centres at +0.5);
+Ds = Ps.z; Ns from the depth by one-sided differences that never cross a depth edge (the side
+with the smaller step; a step of more than `edge` of the depth to both sides is an edge unless
+both are alike, a slanted surface), unit and facing the camera; mask 0 where depth is missing,
+out of [min_depth, max_depth], at a discontinuity, or where no normal can be formed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from dsgen import __version__
+from dsgen.progress import Bar
+from dsgen.sample import IDENTITY, Sample, sample_key
+from dsgen.scene.textures import srgb_to_linear
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
+from dsgen.storage import manifest
+from dsgen.storage.shards import ShardWriter, atomic_write, remove_stale
+
+STORED = [ATTRIBUTES[n] for n in ("Ps", "Ns", "Ds", "mask")]
+"""What a captured sample stores beside its photograph."""
+MARKER = "ingest.json"
+DEPTH_SUFFIXES = (".png", ".exr", ".npy")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in OpenCV's convention (pixel centres at integer coordinates)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def K(self) -> np.ndarray:
+        """dsgen's K: K @ Ps / Ps.z = (col + 0.5, row + 0.5, 1)."""
+        return np.array([[self.fx, 0, self.cx + 0.5], [0, self.fy, self.cy + 0.5], [0, 0, 1.0]])
+
+    @staticmethod
+    def parse(text: str) -> Intrinsics:
+        try:
+            fx, fy, cx, cy = (float(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(f"--intrinsics {text!r}: expected fx,fy,cx,cy in pixels") from None
+        if not (fx > 0 and fy > 0):
+            raise ValueError(f"--intrinsics {text!r}: focal lengths must be > 0")
+        return Intrinsics(fx, fy, cx, cy)
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """Everything that determines an ingested data set's bytes; saved in its ingest.json."""
+
+    src: str
+    """The capture: one sequence or a folder of sequences."""
+    intrinsics: str | None = None
+    """fx,fy,cx,cy in pixels (OpenCV); None: intrinsics.json in the sequence or SRC."""
+    depth_scale: float | None = None
+    """16-bit PNG depth units per metre; None: intrinsics.json's depth_scale, else 5000 (TUM;
+    many sensors write 1000)."""
+    disparity: bool = False
+    """Depth files hold disparities d in pixels: depth = fx * baseline / (d + doffs)."""
+    baseline: float | None = None
+    """Stereo baseline, metres (with disparity)."""
+    doffs: float = 0.0
+    """Disparity offset of the two principal points, pixels (Middlebury's doffs)."""
+    min_depth: float = 0.1
+    """Nearer depths are masked, metres."""
+    max_depth: float = 20.0
+    """Farther depths are masked, metres."""
+    edge: float = 0.05
+    """A depth step to a neighbour of more than this share of the depth is a discontinuity."""
+    crop: int | None = None
+    """Centre square crop of this size, pixels (before --res)."""
+    res: int | None = None
+    """Resize to res x res after the crop (depth by nearest neighbour: never mixed across
+    edges); needs a square image."""
+    split_by: str = "sequence"
+    """sequence: whole sequences go to train, val or test; frame: frames are split."""
+    test: tuple[str, ...] = ()
+    """Sequences for test (split_by sequence); with split_by frame, the last test_fraction."""
+    val_fraction: float = 0.1
+    """Share of the (non-test) sequences, or of each sequence's frames, kept for val."""
+    test_fraction: float = 0.0
+    """With split_by frame: the share of each sequence's last frames kept for test."""
+    shard_size: int = 100
+    """Frames per shard."""
+    seed: int = 0
+    """Recorded in the samples (ingest draws no random numbers)."""
+
+    def checked(self) -> IngestConfig:
+        if self.split_by not in ("sequence", "frame"):
+            raise ValueError(f"--split-by must be sequence or frame, got {self.split_by!r}")
+        if self.disparity and not (self.baseline and self.baseline > 0):
+            raise ValueError("--disparity needs --baseline, metres, > 0")
+        if not 0 < self.min_depth < self.max_depth:
+            raise ValueError(
+                f"--min-depth and --max-depth must be 0 < min < max, got "
+                f"{self.min_depth}, {self.max_depth}"
+            )
+        if self.depth_scale is not None and not self.depth_scale > 0:
+            raise ValueError(f"--depth-scale must be > 0, got {self.depth_scale}")
+        for name, v in (("--val-fraction", self.val_fraction), ("--test-fraction",
+                                                                 self.test_fraction)):  # fmt: skip
+            if not 0 <= v < 1:
+                raise ValueError(f"{name} must be in [0, 1), got {v}")
+        for name, v in (("--crop", self.crop), ("--res", self.res)):
+            if v is not None and v < 8:
+                raise ValueError(f"{name} must be >= 8 pixels, got {v}")
+        if self.shard_size < 1:
+            raise ValueError(f"--shard-size must be >= 1, got {self.shard_size}")
+        if self.intrinsics:
+            Intrinsics.parse(self.intrinsics)
+        return self
+
+
+@dataclass(frozen=True)
+class Frame:
+    sequence: str
+    index: int
+    rgb: Path
+    depth: Path
+
+
+def _is_sequence(folder: Path) -> bool:
+    return (folder / "rgb.txt").is_file() or (folder / "rgb").is_dir()
+
+
+def sequences(src: Path) -> list[Path]:
+    """SRC itself if it is a sequence, else its sub-folders that are, sorted."""
+    if not src.is_dir():
+        raise ValueError(f"'{src}' is not a folder of RGB-D frames")
+    if _is_sequence(src):
+        return [src]
+    found = sorted(p for p in src.iterdir() if p.is_dir() and _is_sequence(p))
+    if not found:
+        raise ValueError(f"'{src}' holds no RGB-D sequence (rgb.txt, or rgb/ and depth/)")
+    return found
+
+
+def _tum_list(path: Path) -> list[tuple[float, str]]:
+    rows = []
+    for line in path.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            stamp, name = line.split()[:2]
+            rows.append((float(stamp), name))
+    return rows
+
+
+def frames(seq: Path) -> list[Frame]:
+    """The frames of one sequence: TUM lists associated by nearest timestamp (within 20 ms),
+    or rgb/ and depth/ files matched by name."""
+    if (seq / "rgb.txt").is_file():
+        rgb, depth = _tum_list(seq / "rgb.txt"), _tum_list(seq / "depth.txt")
+        stamps = np.array([t for t, _ in depth])
+        out = []
+        for t, name in rgb:
+            j = int(np.abs(stamps - t).argmin()) if len(stamps) else -1
+            if j >= 0 and abs(stamps[j] - t) <= 0.02:
+                out.append(Frame(seq.name, len(out), seq / name, seq / depth[j][1]))
+        return out
+    depth = {p.stem: p for p in sorted((seq / "depth").glob("*")) if p.suffix in DEPTH_SUFFIXES}
+    names = [p for p in sorted((seq / "rgb").glob("*.png")) if p.stem in depth]
+    return [Frame(seq.name, i, p, depth[p.stem]) for i, p in enumerate(names)]
+
+
+TUM_DEPTH_SCALE = 5000.0
+
+
+def calibration(cfg: IngestConfig, seq: Path) -> tuple[Intrinsics, float]:
+    """A sequence's intrinsics and depth scale: the options, else its (or SRC's)
+    intrinsics.json, whose optional depth_scale defaults to TUM's 5000."""
+    found = {}
+    for folder in (seq, Path(cfg.src)):
+        if (folder / "intrinsics.json").is_file():
+            found = json.loads((folder / "intrinsics.json").read_text())
+            break
+    scale = cfg.depth_scale or float(found.get("depth_scale", TUM_DEPTH_SCALE))
+    if cfg.intrinsics:
+        return Intrinsics.parse(cfg.intrinsics), scale
+    if found:
+        k = Intrinsics(*(float(found[c]) for c in ("fx", "fy", "cx", "cy")))
+        return k, scale
+    raise ValueError(
+        f"no intrinsics for '{seq}': pass --intrinsics fx,fy,cx,cy or add intrinsics.json"
+    )
+
+
+def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np.ndarray:
+    """(H, W) float64 depth in metres, 0 where missing."""
+    if path.suffix == ".npy":
+        raw = np.load(path).astype(np.float64)
+    elif path.suffix == ".exr":
+        import OpenEXR
+
+        channels = OpenEXR.File(str(path), separate_channels=True).channels()
+        raw = np.asarray(next(iter(channels.values())).pixels, np.float64)
+    else:
+        raw = np.asarray(Image.open(path), np.float64)
+        raw = raw if cfg.disparity else raw / scale
+    raw = raw[..., 0] if raw.ndim == 3 else raw
+    raw = np.where(np.isfinite(raw), raw, 0.0)
+    if cfg.disparity:
+        d = raw + cfg.doffs
+        return np.where((raw > 0) & (d > 0), k.fx * cfg.baseline / np.where(d > 0, d, 1.0), 0.0)
+    return np.maximum(raw, 0.0)
+
+
+def fit(colour: np.ndarray, depth: np.ndarray, k: Intrinsics, cfg: IngestConfig):
+    """Crop and resize colour (area filter) and depth (nearest), with the intrinsics."""
+    h, w = depth.shape
+    if colour.shape[:2] != (h, w):
+        raise ValueError(f"colour {colour.shape[1]}x{colour.shape[0]} and depth {w}x{h} differ")
+    if cfg.crop:
+        if cfg.crop > min(h, w):
+            raise ValueError(f"--crop {cfg.crop} exceeds the {w}x{h} frame")
+        top, left = (h - cfg.crop) // 2, (w - cfg.crop) // 2
+        colour = colour[top : top + cfg.crop, left : left + cfg.crop]
+        depth = depth[top : top + cfg.crop, left : left + cfg.crop]
+        k = Intrinsics(k.fx, k.fy, k.cx - left, k.cy - top)
+        h = w = cfg.crop
+    if cfg.res and cfg.res != w:
+        if h != w:
+            raise ValueError(f"--res needs square frames (or --crop), got {w}x{h}")
+        s = cfg.res / w
+        image = Image.fromarray(np.clip(colour * 255 + 0.5, 0, 255).astype(np.uint8))
+        colour = np.asarray(image.resize((cfg.res, cfg.res), Image.Resampling.BOX)) / 255.0
+        rows = np.minimum(((np.arange(cfg.res) + 0.5) / s).astype(int), h - 1)
+        depth = depth[rows][:, rows]
+        k = Intrinsics(k.fx * s, k.fy * s, (k.cx + 0.5) * s - 0.5, (k.cy + 0.5) * s - 0.5)
+    return colour, depth, k
+
+
+def buffers(depth: np.ndarray, k: Intrinsics, cfg: IngestConfig) -> dict[str, np.ndarray]:
+    """Ps, Ns, Ds and mask of one depth image (module docstring)."""
+    h, w = depth.shape
+    K = k.K()
+    u = (np.arange(w) + 0.5 - K[0, 2]) / K[0, 0]
+    v = (np.arange(h) + 0.5 - K[1, 2]) / K[1, 1]
+    z = depth
+    P = np.stack([u[None, :] * z, v[:, None] * z, z], -1)
+    valid = (z >= cfg.min_depth) & (z <= cfg.max_depth)
+    zp = np.pad(np.where(valid, z, np.nan), 1, constant_values=np.nan)
+    Pp = np.pad(P, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan)
+    steps = {}
+    for axis, (a, b) in (("u", ((1, 2), (1, 0))), ("v", ((2, 1), (0, 1)))):
+        fwd = Pp[a[0] : a[0] + h, a[1] : a[1] + w] - P
+        bwd = P - Pp[b[0] : b[0] + h, b[1] : b[1] + w]
+        jf = np.abs(zp[a[0] : a[0] + h, a[1] : a[1] + w] - z)
+        jb = np.abs(z - zp[b[0] : b[0] + h, b[1] : b[1] + w])
+        jf, jb = np.where(np.isnan(jf), np.inf, jf), np.where(np.isnan(jb), np.inf, jb)
+        use_fwd = jf <= jb
+        step = np.where(use_fwd[..., None], fwd, bwd)
+        jump = np.minimum(jf, jb)
+        # A small step to one side, or equal steps to both (a slanted surface), is no edge.
+        with np.errstate(invalid="ignore"):  # inf - inf where both neighbours are missing
+            slope = np.isfinite(jf) & np.isfinite(jb) & (np.abs(jf - jb) <= 0.25 * jump)
+        steps[axis] = (step, (jump <= cfg.edge * z) | slope)
+    (du, ok_u), (dv, ok_v) = steps["u"], steps["v"]
+    n = -np.cross(du, dv)  # image x right, y down, z forward: -(du x dv) faces the camera
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    mask = valid & ok_u & ok_v & (length[..., 0] > 0) & np.isfinite(length[..., 0])
+    n = np.where(mask[..., None], n / np.where(length > 0, length, 1.0), 0.0)
+    n = np.where((np.sum(n * P, -1) > 0)[..., None], -n, n)  # face the camera
+    m = mask[..., None].astype(np.float64)
+    P = np.where(mask[..., None], P, 0.0)
+    return {
+        "Ps": (P * m).astype(np.float32),
+        "Ns": n.astype(np.float32),
+        "Ds": P[..., 2:3].astype(np.float32),
+        "mask": m.astype(np.float32),
+    }
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def sample_of(frame: Frame, split: str, cfg: IngestConfig, calib) -> Sample:
+    k0, scale = calib
+    colour = np.asarray(Image.open(frame.rgb).convert("RGB"), np.float64) / 255.0
+    depth = read_depth(frame.depth, cfg, k0, scale)
+    colour, depth, k = fit(colour, depth, k0, cfg)
+    arrays = buffers(depth, k, cfg)
+    h, w = depth.shape
+    key = sample_key(frame.sequence, frame.index)
+    meta = {
+        "scene": frame.sequence,
+        "view": frame.index,
+        "camera": {
+            "to_world": np.eye(4).tolist(),
+            "fov_deg": float(np.degrees(2 * np.arctan(w / (2 * k.fx)))),
+            "width": w,
+            "height": h,
+            "K": k.K().tolist(),
+        },
+        "capture": {
+            "rgb": {"file": frame.rgb.name, "sha256": sha256(frame.rgb)},
+            "depth": {"file": frame.depth.name, "sha256": sha256(frame.depth)},
+            "intrinsics": asdict(k0),
+            "depth_scale": None if cfg.disparity else scale,
+            "disparity": cfg.disparity,
+            "baseline": cfg.baseline,
+            "doffs": cfg.doffs,
+        },
+        "split": split,
+        "seed": cfg.seed,
+        "effect": "rs",
+        "spp": 1,
+        "attributes": [b.name for b in STORED],
+        "reference": "RGB",
+        "augmentation": IDENTITY,
+        "source": key,
+        "dsgen": __version__,
+    }
+    reference = srgb_to_linear(colour).astype(np.float32)
+    return Sample(key, arrays, reference, meta)
+
+
+def splits_of(cfg: IngestConfig, seqs: list[Path]) -> dict[str, list[Frame]]:
+    """Frames per split: whole sequences (test by name, val the last share of the rest) or
+    frames of every sequence (val and test the last shares of each)."""
+    out: dict[str, list[Frame]] = {s: [] for s in SPLITS}
+    names = [s.name for s in seqs]
+    unknown = [t for t in cfg.test if t not in names]
+    if unknown:
+        raise ValueError(f"--test names unknown sequences {unknown}; found {', '.join(names)}")
+    if cfg.split_by == "sequence":
+        rest = [s for s in seqs if s.name not in cfg.test]
+        n_val = round(len(rest) * cfg.val_fraction)
+        for i, s in enumerate(rest):
+            out["val" if i >= len(rest) - n_val else "train"] += frames(s)
+        for s in seqs:
+            if s.name in cfg.test:
+                out["test"] += frames(s)
+        return out
+    for s in seqs:
+        fs = frames(s)
+        n_test, n_val = round(len(fs) * cfg.test_fraction), round(len(fs) * cfg.val_fraction)
+        n_train = len(fs) - n_test - n_val
+        out["train"] += fs[:n_train]
+        out["val"] += fs[n_train : n_train + n_val]
+        out["test"] += fs[n_train + n_val :]
+    return out
+
+
+def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
+    """Write the data set of `cfg` into `out` (resumable: complete shards are kept, a folder
+    holding anything else is refused); its manifest."""
+    from dsgen.datasets import claim, write_marker
+
+    cfg = cfg.checked()
+    out = Path(out)
+    src = Path(cfg.src)
+    seqs = sequences(src)
+    intrinsics = {s.name: calibration(cfg, s) for s in seqs}
+    by_split = splits_of(cfg, seqs)
+    if not any(by_split.values()):
+        raise ValueError(f"'{src}' holds no matching colour and depth frames")
+    command = {**asdict(cfg), "src": str(src.resolve())}
+    claim(out, MARKER, command, "ingest")
+    tasks = []
+    for split, fs in by_split.items():
+        for seq in dict.fromkeys(f.sequence for f in fs):
+            mine = [f for f in fs if f.sequence == seq]
+            for start in range(0, len(mine), cfg.shard_size):
+                tasks.append((split, mine[start : start + cfg.shard_size]))
+    shards = {f"{split}/{fs[0].sequence}-{fs[0].index:06d}.tar": (split, fs) for split, fs in tasks}
+    write_marker(out, MARKER, command)
+    todo = {rel: v for rel, v in shards.items() if not (out / rel).exists()}
+    total = sum(len(fs) for _, fs in shards.values())
+    done = total - sum(len(fs) for _, fs in todo.values())
+    with Bar(f"ingest -> {out}", total, "frames", done, show_progress) as bar:
+        for rel, (split, fs) in todo.items():
+            with ShardWriter(out / rel) as writer:
+                for f in fs:
+                    s = sample_of(f, split, cfg, intrinsics[f.sequence])
+                    writer.write(s.key, s.members(STORED, REFERENCES["RGB"]))
+                    bar.advance()
+    remove_stale(out)
+    first = next(iter(shards.values()))[1][0]
+    h, w = sample_of(first, "train", cfg, intrinsics[first.sequence]).reference.shape[:2]
+    config = {
+        "effect": "rs",
+        "res": None,
+        "resolution": [w, h],
+        "spp": 1,
+        "val_spp": 1,
+        "test_spp": 1,
+        "seed": cfg.seed,
+        "params": {},
+        "ingest": command,
+    }
+    scenes = {s: sorted({f.sequence for f in fs}) for s, fs in by_split.items() if fs}
+    meta = manifest.write(
+        out,
+        config=config,
+        attributes=STORED,
+        reference=REFERENCES["RGB"],
+        scenes=scenes,
+        shards={rel: len(fs) for rel, (_, fs) in shards.items()},
+        versions={"dsgen": __version__, "mitsuba": "-", "variant": "captured"},
+    )
+    return meta
+
+
+def export_rgbd(
+    ds: Path, out: Path, colour: str = "L", exposure: float = 1.0, depth_scale: float = 1000.0
+) -> int:
+    """Write a rendered data set as TUM-style captures, one sequence per scene: colour (the
+    buffer `colour`, or 'reference') as 8-bit sRGB, Ds as 16-bit PNG in 1 / depth_scale m,
+    intrinsics.json; the number of frames written."""
+    from dsgen.datasets import iter_samples
+    from dsgen.sample import decode
+
+    ds, out = Path(ds), Path(out)
+    meta = manifest.read(ds)
+    manifest.check_shards(ds, meta)
+    if colour != "reference" and colour not in meta["attributes"]:
+        raise ValueError(
+            f"'{ds}' stores no {colour!r} (render with --attributes all, or --colour reference)"
+        )
+    if "Ds" not in meta["attributes"]:
+        raise ValueError(f"'{ds}' stores no Ds (render with --attributes all)")
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"--out '{out}' is not empty; expected a new folder")
+    written = 0
+    lists: dict[str, list[str]] = {}
+    for shard, key, members in iter_samples(ds, meta):
+        arrays, reference, info = decode(members, f"{shard}: sample {key!r}")
+        seq = out / info["scene"]
+        (seq / "rgb").mkdir(parents=True, exist_ok=True)
+        (seq / "depth").mkdir(exist_ok=True)
+        c = reference if colour == "reference" else arrays[colour]
+        c = np.clip(c[..., :3] * exposure, 0, 1)
+        srgb = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+        Image.fromarray((srgb * 255 + 0.5).astype(np.uint8)).save(seq / "rgb" / f"{key}.png")
+        units = np.round(arrays["Ds"][..., 0] * depth_scale) * (arrays["mask"][..., 0] > 0)
+        if units.max() > 65535:
+            raise ValueError(
+                f"{key}: depth beyond {65535 / depth_scale:.1f} m; lower --depth-scale"
+            )
+        Image.fromarray(units.astype(np.uint16)).save(seq / "depth" / f"{key}.png")
+        K = np.array(info["camera"]["K"])
+        calib = {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2] - 0.5, "cy": K[1, 2] - 0.5}
+        atomic_write(seq / "intrinsics.json", json.dumps({**calib, "depth_scale": depth_scale}))
+        n = len(lists.setdefault(seq.name, []))
+        lists[seq.name].append(f"{n / 30:.6f} {key}")
+        written += 1
+    for name, rows in lists.items():
+        for kind in ("rgb", "depth"):
+            lines = [f"{r.split()[0]} {kind}/{r.split()[1]}.png" for r in rows]
+            atomic_write(
+                out / name / f"{kind}.txt", "# timestamp filename\n" + "\n".join(lines) + "\n"
+            )
+    return written
