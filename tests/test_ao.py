@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -133,3 +134,34 @@ def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
     assert abs(diff.mean()) < 5 * sigma + 2e-3, diff.mean()
     assert np.sqrt(np.mean(diff**2)) < 0.06
     assert ours.min() < 0.8  # the test sees real occlusion, not just open sky
+
+
+def test_a_1024_spp_512px_reference_needs_no_more_memory_than_64_spp(tmp_path):
+    """Launches are capped at estimate.MAX_LANES samples, so the peak memory of a reference does
+    not grow with spp: a 1024-spp 512 x 512 AO reference, in its own process, peaks within 10 %
+    (plus 64 MiB) of a 64-spp one."""
+    import subprocess
+    import sys
+
+    code = """
+import resource, sys
+from dsgen import backend
+backend.variant()
+from dsgen.camera import Camera, look_at
+from dsgen.effects.ao import AOParams, make_renderer
+from tests.helpers import floor_and_wall, view_context
+from dsgen.scene.model import Material, PointLight
+scene = floor_and_wall(0.5)
+cam = Camera(look_at([-1, 1.5, 1], [0.5, 0, 0]), 50.0, 512, 512)
+grey = [Material((0.5, 0.5, 0.5), (0, 0, 0), 1.0)] * 2
+ctx = view_context(scene, cam, PointLight((0, 3, 0), (1, 1, 1)), grey, int(sys.argv[1]))
+make_renderer(AOParams())(ctx)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+    peak = {}
+    for spp in (64, 1024):
+        done = subprocess.run([sys.executable, "-c", code, str(spp)], capture_output=True,
+                              text=True, timeout=600, cwd=Path(__file__).parents[1])  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        peak[spp] = int(done.stdout.split()[-1])  # KiB
+    assert peak[1024] <= 1.1 * peak[64] + 64 * 1024, peak

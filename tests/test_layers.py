@@ -26,6 +26,7 @@ LAYERS = [
         "dsgen.render.bsdf",
         "dsgen.render.mitsuba_scene",
         "dsgen.render.plugins",
+        "dsgen.render.estimate",
     ),
     ("dsgen.effects",),
     ("dsgen.sample", "dsgen.views"),

@@ -195,12 +195,13 @@ def test_dof_is_dsgen_direct_through_mitsubas_thinlens_sensor(tmp_path, mi, dsge
     """The dof reference (direct light through dsgen's thin lens) and mi.render of dsgen_direct
     with a `thinlens` sensor of the same aperture and focus agree: per pixel within noise."""
     import dsgen.render.plugins  # noqa: F401
-    from dsgen.render.film import ThinLens, estimate
+    from dsgen.render.estimate import estimate
+    from dsgen.render.film import ThinLens
     from dsgen.render.shading import shade
 
     radius, focus = 0.4, 2.5
     radiance = shade(dsgen_view.rs, dsgen_view.table, LIGHT)
-    ours = estimate(CAMERA, radiance, 1024, 0, ThinLens(radius, focus))
+    ours = estimate(CAMERA, dsgen_view.rs.mi_scene, radiance, 1024, 0, ThinLens(radius, focus))
     xml = write_xml(tmp_path, '<integrator type="dsgen_direct"/>', 1024)
     lens = (f'<sensor type="thinlens"><float name="aperture_radius" value="{radius}"/>'
             f'<float name="focus_distance" value="{focus}"/>')  # fmt: skip

@@ -20,13 +20,14 @@ class AAParams:
 
 def make_renderer(params: AAParams):
     """Direct light averaged over a regular sub-pixel grid: deterministic; --spp is unused."""
-    from dsgen.render.film import estimate
+    from dsgen.render.estimate import estimate
     from dsgen.render.shading import shade
 
     def render(ctx: ViewContext) -> EffectOutput:
         radiance = shade(ctx.rs, ctx.table, ctx.view.light)
         spp = params.factor**2
-        image = estimate(ctx.view.camera, radiance, spp, ctx.view.seed, subpixel="grid")
+        scene = ctx.rs.mi_scene
+        image = estimate(ctx.view.camera, scene, radiance, spp, ctx.view.seed, subpixel="grid")
         return EffectOutput(image, params={"supersampling": spp})
 
     return render

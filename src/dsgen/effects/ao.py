@@ -26,21 +26,16 @@ class AOParams:
 
 
 def make_renderer(params: AOParams):
-    """AO references with the `dsgen_ao` integrator at the G-buffer's pixel centres."""
-    import mitsuba as mi
+    """AO references with the `dsgen_ao` kernel at the G-buffer's pixel centres."""
+    from dsgen.render.estimate import estimate
+    from dsgen.render.integrators.ao import ao_radiance
 
-    from dsgen.render.film import estimate
-    from dsgen.render.integrators import ao  # noqa: F401  (registers dsgen_ao)
-
-    integrator = mi.load_dict(
-        {"type": "dsgen_ao", "radius": params.radius, "weighting": params.weighting}
-    )
+    cosine = params.weighting == "cosine"
 
     def render(ctx: ViewContext) -> EffectOutput:
-        def radiance(ray, sampler):
-            return integrator.sample(ctx.rs.mi_scene, sampler, ray)[0]
-
-        image = estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed)
+        scene = ctx.rs.mi_scene
+        radiance = ao_radiance(scene, params.radius, cosine)
+        image = estimate(ctx.view.camera, scene, radiance, ctx.spp, ctx.view.seed)
         return EffectOutput(image[..., :1])
 
     return render

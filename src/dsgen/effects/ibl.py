@@ -29,7 +29,7 @@ class IBLParams:
 def make_renderer(params: IBLParams):
     """ibl references with the `dsgen_ibl` kernel on the view's materials."""
     from dsgen.render.environment import Environment
-    from dsgen.render.film import estimate
+    from dsgen.render.estimate import estimate
     from dsgen.render.integrators.ibl import ibl_radiance
     from dsgen.render.materials import view_materials
 
@@ -37,7 +37,8 @@ def make_renderer(params: IBLParams):
 
     def render(ctx: ViewContext) -> EffectOutput:
         radiance = ibl_radiance(ctx.rs.mi_scene, view_materials(ctx.rs, ctx.table), env)
-        return EffectOutput(estimate(ctx.view.camera, radiance, ctx.spp, ctx.view.seed))
+        image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, ctx.spp, ctx.view.seed)
+        return EffectOutput(image)
 
     return render
 

@@ -74,7 +74,7 @@ def flow(attributes: dict[str, np.ndarray], motion: dict[int, np.ndarray], camer
 
 
 def make_renderer(params: MBParams):
-    from dsgen.render.film import estimate
+    from dsgen.render.estimate import estimate
     from dsgen.render.shading import shade
 
     def render(ctx: ViewContext) -> EffectOutput:
@@ -88,7 +88,8 @@ def make_renderer(params: MBParams):
                 origins = move({k: (t - 0.5) * D for k, D in motion.items()})
                 radiance = shade(ctx.rs, ctx.table.moved(origins), ctx.view.light)
                 seed = ctx.view.seed + 7919 * i
-                total = total + spp * estimate(ctx.view.camera, radiance, spp, seed)
+                image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, spp, seed)
+                total = total + spp * image
         F = flow(ctx.attributes, motion, ctx.view.camera)
         names = [ctx.rs.source.objects[k].name for k in motion]
         info = {

@@ -44,7 +44,12 @@ def shading_normal(si: mi.SurfaceInteraction3f, wo: mi.Vector3f) -> mi.Vector3f:
     return dr.select(d <= 0, dr.normalize(ns + (HORIZON - d) * wo), ns)
 
 
-def primary_hit(scene: mi.Scene, ray: mi.Ray3f):
+PrimaryHit = tuple[mi.SurfaceInteraction3f, mi.Bool, mi.Vector3f]
+"""(si, hit, n) of camera rays: their first intersection, whether there is one, and its shading
+normal facing the camera."""
+
+
+def primary_hit(scene: mi.Scene, ray: mi.Ray3f) -> PrimaryHit:
     """(si, hit, n) of camera rays: the coherent first intersection, whether there is one, and
     its shading normal facing the camera (`shading_normal`)."""
     si = scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent: ~5x faster here
@@ -102,12 +107,12 @@ def direct_radiance(
     intensity: mi.Color3f,
     extra: Extra | None = None,
 ):
-    """Radiance function for `film.estimate`: direct light L at the first hit, plus what `extra`
-    adds there (an effect's own term); 0 where rays miss. `dsgen_direct` runs it on any
-    Mitsuba scene."""
+    """Radiance kernel for `estimate`: direct light L at the first hit, plus what `extra` adds
+    there (an effect's own term); 0 where rays miss. `dsgen_direct` runs it on any Mitsuba
+    scene."""
 
-    def radiance(ray: mi.Ray3f, sampler: mi.Sampler) -> mi.Color3f:
-        si, hit, n = primary_hit(scene, ray)
+    def radiance(ray: mi.Ray3f, first: PrimaryHit, sampler: mi.Sampler) -> mi.Color3f:
+        si, hit, n = first
         wo = -ray.d
         mat = material_at(si, hit)
         L, _ = direct_light(scene, si, n, wo, mat, position, intensity, hit)

@@ -8,7 +8,8 @@ weighting : str, default "cosine"
     "cosine": cosine-weighted AO, (1/pi) integral of V cos over the hemisphere;
     "uniform": the fraction of unblocked hemisphere directions (the paper's wording).
 
-Each sample traces one primary ray and one occlusion ray; rays that miss the scene return 1
+Each sample traces one occlusion ray from its camera ray's first hit (under `dsgen render`, the
+first hit is traced once per pixel: `render/estimate.py`); rays that miss the scene return 1
 (nothing occludes the sky). The hemisphere is the camera-facing side of the shading normal.
 """
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from dsgen.render.shading import shading_normal
+from dsgen.render.integrators.base import ReferenceIntegrator
 
 WEIGHTINGS = ("cosine", "uniform")
 """The plugin's `weighting` values (validated here: the renderer knows no effect)."""
@@ -44,7 +45,19 @@ def occlusion(
     return dr.select(scene.ray_test(ray, active), 0.0, 1.0)
 
 
-class AOIntegrator(mi.SamplingIntegrator):
+def ao_radiance(scene: mi.Scene, radius: float, cosine: bool):
+    """Radiance kernel for `estimate`: per sample, 1 if one occlusion ray from the first hit
+    escapes `radius` (1 where the camera ray misses), else 0."""
+
+    def radiance(ray, first, sampler):
+        si, hit, n = first
+        visible = occlusion(scene, si, n, sampler, radius, cosine, hit)
+        return mi.Color3f(dr.select(hit, visible, 1.0))
+
+    return radiance
+
+
+class AOIntegrator(ReferenceIntegrator):
     def __init__(self, props: mi.Properties):
         super().__init__(props)
         self.radius = float(props.get("radius", 1.0))
@@ -56,12 +69,8 @@ class AOIntegrator(mi.SamplingIntegrator):
                 f"dsgen_ao: unknown weighting {self.weighting!r}; known: {', '.join(WEIGHTINGS)}"
             )
 
-    def sample(self, scene, sampler, ray, medium=None, active=True):
-        si = scene.ray_intersect(mi.Ray3f(ray), mi.RayFlags.All, True, active)  # coherent
-        hit = active & si.is_valid()
-        n = shading_normal(si, -ray.d)
-        visible = occlusion(scene, si, n, sampler, self.radius, self.weighting == "cosine", hit)
-        return mi.Color3f(dr.select(hit, visible, 1.0)), True, []
+    def kernel(self, scene):
+        return ao_radiance(scene, self.radius, self.weighting == "cosine")
 
     def to_string(self):
         return f"AOIntegrator[radius={self.radius}, weighting={self.weighting}]"

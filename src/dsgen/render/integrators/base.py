@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import mitsuba as mi
 
-from dsgen.render.film import Radiance
+from dsgen.render.estimate import Radiance
+from dsgen.render.shading import primary_hit
 
 
 class ReferenceIntegrator(mi.SamplingIntegrator):
@@ -15,7 +16,8 @@ class ReferenceIntegrator(mi.SamplingIntegrator):
         raise NotImplementedError
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
-        value = self.kernel(scene)(mi.Ray3f(ray), sampler)
+        ray = mi.Ray3f(ray)
+        value = self.kernel(scene)(ray, primary_hit(scene, ray), sampler)
         return mi.Spectrum(value), mi.Bool(active), []
 
 

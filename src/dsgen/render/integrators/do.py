@@ -21,14 +21,14 @@ import mitsuba as mi
 from dsgen.render import jit
 from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
-from dsgen.render.shading import mis_weight, primary_hit
+from dsgen.render.shading import mis_weight
 
 
 def do_radiance(scene: mi.Scene, env: Environment, radius: float):
-    """Radiance function for `film.estimate`: the two-strategy estimator above."""
+    """Radiance kernel for `estimate`: the two-strategy estimator above."""
 
-    def radiance(ray, sampler):
-        si, hit, n = primary_hit(scene, ray)
+    def radiance(ray, first, sampler):
+        si, hit, n = first
 
         def seen(d, pdf_own, pdf_other, active):
             """Le(d) cos / pi / pdf_own, power-heuristic weighted, if d escapes `radius`."""

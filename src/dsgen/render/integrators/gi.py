@@ -19,7 +19,7 @@ from dsgen.render import jit
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
 from dsgen.render.materials import MaterialAt
 from dsgen.render.mitsuba_scene import scene_light, scene_materials
-from dsgen.render.shading import direct_light, primary_hit, shading_normal
+from dsgen.render.shading import direct_light, shading_normal
 
 
 def gi_radiance(
@@ -29,10 +29,10 @@ def gi_radiance(
     intensity: mi.Color3f,
     radius: float,
 ):
-    """Radiance function for `film.estimate`: the one-bounce estimator above."""
+    """Radiance kernel for `estimate`: the one-bounce estimator above."""
 
-    def radiance(ray, sampler):
-        si, hit, n = primary_hit(scene, ray)
+    def radiance(ray, first, sampler):
+        si, hit, n = first
         d = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
         bounce = si.spawn_ray(d)
         bounce.maxt = jit.scalar(radius)

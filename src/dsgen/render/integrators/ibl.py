@@ -21,14 +21,14 @@ from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator
 from dsgen.render.materials import MaterialAt
 from dsgen.render.mitsuba_scene import scene_materials
-from dsgen.render.shading import mis_weight, phong, phong_pdf, phong_sample, primary_hit
+from dsgen.render.shading import mis_weight, phong, phong_pdf, phong_sample
 
 
 def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment):
-    """Radiance function for `film.estimate`: MIS estimate of the unshadowed Phong IBL."""
+    """Radiance kernel for `estimate`: MIS estimate of the unshadowed Phong IBL."""
 
-    def radiance(ray, sampler):
-        si, hit, n = primary_hit(scene, ray)
+    def radiance(ray, first, sampler):
+        si, hit, n = first
         wo = -ray.d
         mat = material_at(si, hit)
 
