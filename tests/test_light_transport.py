@@ -206,3 +206,36 @@ def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
         err[spp] = np.sqrt(np.mean((est[m] - truth[m]) ** 2))
     # sqrt(16) = 4, less a little for the noise left in the 4096-spp truth.
     assert 3.0 < err[16] / err[256] < 4.6, err
+
+
+def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
+    """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
+    a coarse map), and the density `sample` returns is `pdf` of the direction it returns."""
+    import drjit as dr
+
+    from dsgen.render.environment import Environment, alias_table
+
+    rng = np.random.default_rng(1)
+    image = rng.gamma(0.5, 1.0, (8, 16, 3)).astype(np.float32)
+    image[2, 5] = 400.0  # a sun
+    env = Environment(image)
+    pmf = np.array(env.pmf, np.float64)
+    prob, alias = alias_table(pmf)
+    n = len(pmf)
+    rebuilt = prob / n + np.bincount(alias, (1 - prob) / n, minlength=n)
+    np.testing.assert_allclose(rebuilt, pmf, atol=1e-12)
+    draws = 1 << 21
+    sampler = mi.load_dict({"type": "independent"})
+    sampler.seed(0, draws)
+    d, pdf = env.sample(sampler.next_2d(), mi.Bool(True))
+    counts = np.zeros(n)
+    u = np.mod(np.arctan2(np.array(d.x), -np.array(d.z)) / (2 * np.pi), 1.0)
+    v = np.arccos(np.clip(np.array(d.y), -1, 1)) / np.pi
+    j = np.minimum((u * 16).astype(int), 15)
+    i = np.minimum((v * 8).astype(int), 7)
+    np.add.at(counts, i * 16 + j, 1)
+    expected = pmf * draws
+    chi2 = ((counts - expected) ** 2 / expected).sum()
+    assert chi2 < n + 6 * np.sqrt(2 * n), chi2  # about n degrees of freedom
+    np.testing.assert_allclose(np.array(pdf), np.array(env.pdf(d, mi.Bool(True))), rtol=1e-5)
+    assert dr.width(d) == draws

@@ -3,7 +3,9 @@
 Lat-long convention of `dsgen.scene.envmaps` (Mitsuba's): u = atan2(d.x, -d.z) / 2 pi, v = acos(d.y)
 / pi. Sampling picks a pixel with probability proportional to luminance * sin(theta) (plus a small
 floor, so that every direction the bilinear lookup can light has a density), then a uniform point
-in it; the density per solid angle is p_pixel * W * H / (2 pi^2 sin(theta)).
+in it; the density per solid angle is p_pixel * W * H / (2 pi^2 sin(theta)). The pixel is drawn
+from an alias table (Walker, Vose): two lookups per sample, where a search of the cumulative
+distribution took about log2(W H) dependent ones.
 """
 
 from __future__ import annotations
@@ -61,7 +63,24 @@ class Environment:
         lum = image @ np.array([0.2126, 0.7152, 0.0722], np.float32)
         sin_theta = np.sin((np.arange(self.height) + 0.5) / self.height * np.pi)[:, None]
         weight = (np.maximum(lum, 0) + FLOOR * max(lum.mean(), 1e-6)) * sin_theta
-        self.distribution = mi.DiscreteDistribution(mi.Float(weight.ravel().astype(np.float32)))
+        pmf = weight.ravel().astype(np.float64) / weight.sum()
+        self.pmf = mi.Float(pmf.astype(np.float32))
+        prob, alias = alias_table(pmf)
+        self.alias_prob, self.alias = mi.Float(prob.astype(np.float32)), mi.UInt32(alias)
+
+    def _pick(self, u: mi.Float, active: mi.Bool) -> tuple[mi.UInt32, mi.Float]:
+        """(pixel index drawn with the pmf, u's remaining uniform fraction) by the alias table."""
+        n = dr.width(self.alias)
+        x = u * n
+        i = dr.minimum(mi.UInt32(x), n - 1)
+        frac = x - mi.Float(i)
+        prob = dr.gather(mi.Float, self.alias_prob, i, active)
+        keep = frac < prob
+        index = dr.select(keep, i, dr.gather(mi.UInt32, self.alias, i, active))
+        rest = dr.select(
+            keep, frac / dr.maximum(prob, 1e-30), (frac - prob) / dr.maximum(1 - prob, 1e-30)
+        )
+        return index, dr.clip(rest, 0.0, 0.99999994)
 
     def _pixel(self, i: mi.UInt32, j: mi.UInt32) -> mi.Color3f:
         index = (i * self.width + j % self.width) * 3
@@ -89,7 +108,7 @@ class Environment:
 
     def sample(self, u: mi.Point2f, active: mi.Bool) -> tuple[mi.Vector3f, mi.Float]:
         """(world direction, solid-angle density) of an importance-sampled direction."""
-        index, rest = self.distribution.sample_reuse(u.x, active)
+        index, rest = self._pick(u.x, active)
         i, j = index // self.width, index % self.width
         uu = (mi.Float(j) + rest) / self.width
         vv = (mi.Float(i) + u.y) / self.height
@@ -106,6 +125,22 @@ class Environment:
         v = dr.safe_acos(d.y) * dr.inv_pi
         j = dr.minimum(mi.UInt32(u * self.width), self.width - 1)
         i = dr.minimum(mi.UInt32(v * self.height), self.height - 1)
-        pmf = self.distribution.eval_pmf_normalized(i * self.width + j, active)
+        pmf = dr.gather(mi.Float, self.pmf, i * self.width + j, active)
         sin_theta = dr.maximum(dr.sqrt(dr.maximum(1 - d.y * d.y, 0.0)), 1e-6)
         return pmf * (self.width * self.height) / (2 * dr.pi * dr.pi * sin_theta)
+
+
+def alias_table(pmf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vose's alias table of a pmf: (acceptance probability, alias) per entry, so that entry i
+    is drawn as i with chance prob[i] / n and as alias[i] with (1 - prob[i]) / n."""
+    n = len(pmf)
+    scaled = pmf * n
+    prob, alias = np.ones(n), np.arange(n, dtype=np.uint32)
+    small = [i for i in range(n) if scaled[i] < 1.0]
+    large = [i for i in range(n) if scaled[i] >= 1.0]
+    while small and large:
+        s, g = small.pop(), large.pop()
+        prob[s], alias[s] = scaled[s], g
+        scaled[g] -= 1.0 - scaled[s]
+        (small if scaled[g] < 1.0 else large).append(g)
+    return prob, alias  # what is left (rounding) keeps prob 1: drawn as itself
