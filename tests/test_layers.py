@@ -11,7 +11,14 @@ import dsgen
 ROOT = Path(dsgen.__file__).parent
 
 LAYERS = [
-    ("dsgen.schema", "dsgen.camera", "dsgen.backend", "dsgen.seeds", "dsgen.progress"),
+    (
+        "dsgen.schema",
+        "dsgen.camera",
+        "dsgen.backend",
+        "dsgen.seeds",
+        "dsgen.progress",
+        "dsgen.stopping",
+    ),
     ("dsgen.scene", "dsgen.storage"),
     (
         "dsgen.render.geometry",

@@ -50,6 +50,17 @@ def message(e: BaseException) -> str:
     return " ".join(text.split())  # one line, whatever the library wrote
 
 
+def resume_command() -> str:
+    """The command line that resumes this one: the same arguments (train: with --resume)."""
+    import shlex
+    import sys
+
+    args = sys.argv[1:]
+    if args[:1] == ["train"] and "--resume" not in args:
+        args = [*args, "--resume"]
+    return shlex.join(["dsgen", *args])
+
+
 def debugging() -> bool:
     return os.environ.get("DSGEN_DEBUG", "") not in ("", "0")
 
@@ -60,13 +71,22 @@ def errors(command):
 
     @functools.wraps(command)
     def wrapped(*args, **kwargs):
+        from dsgen.stopping import EXIT_CODES, Interrupted, Stopped
+
         try:
             return command(*args, **kwargs)
         except (typer.Exit, click.exceptions.Exit, click.ClickException, click.exceptions.Abort):
             raise
-        except KeyboardInterrupt:
-            typer.echo("dsgen: interrupted", err=True)
-            raise typer.Exit(130) from None
+        except Interrupted as e:
+            typer.echo(
+                f"dsgen: stopped by {e.name}: {e.summary}; resume with: {resume_command()}",
+                err=True,
+            )
+            raise typer.Exit(e.code) from None
+        except (KeyboardInterrupt, Stopped) as e:
+            name = e.name if isinstance(e, Stopped) else "SIGINT"
+            typer.echo(f"dsgen: interrupted ({name})", err=True)
+            raise typer.Exit(EXIT_CODES[name]) from None
         except Exception as e:
             if debugging():
                 raise
@@ -637,6 +657,9 @@ def scenes_list():
 
 
 def main():
+    from dsgen import stopping
+
+    stopping.install()  # SIGTERM stops as cleanly as Ctrl-C
     app()
 
 

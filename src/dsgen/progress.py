@@ -80,6 +80,14 @@ class Bar:
             parts.append(self.info)
         return ", ".join(parts)
 
+    def skip(self, n: int) -> None:
+        """`n` units found done already (kept from a stopped run): done, but not this run's
+        work, so they count in neither the rate nor the time left."""
+        self.done += n
+        self.start += n
+        if self._progress is not None:
+            self._progress.update(self._task, completed=self.done, status=self.status())
+
     def advance(self, n: int = 1, info: str | None = None) -> None:
         """`n` more units done; `info` (a loss, say) replaces the text shown after the rate."""
         self.done += n

@@ -26,6 +26,7 @@ from dsgen.loader import ShardDataset, input_statistics
 from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, check_shape, parameter_count
 from dsgen.progress import Bar
+from dsgen.stopping import Interrupted, Requests
 from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write
 
@@ -634,7 +635,10 @@ def loop(
     batches = _batches(s.train_ds, cfg)
     step = s.step
     last = {"step": step, "params": parameter_count(s.model)}
-    with Bar("train", cfg.steps, "steps", step, show_progress and rank == 0) as bar:
+    with (
+        Bar("train", cfg.steps, "steps", step, show_progress and rank == 0) as bar,
+        Requests() as stop,
+    ):
         t0, seen = time.perf_counter(), 0
         while step < cfg.steps:
             x, y = next(batches)  # (B, C_in, H, W), (B, C_out, H, W)
@@ -671,6 +675,8 @@ def loop(
                 s.train_ds.seed = cfg.seed + step
                 batches = _batches(s.train_ds, cfg)
             if rank > 0:
+                if stop.name:  # rank 0 saves the checkpoint
+                    raise Interrupted(stop.name, f"stopped at step {step} of {cfg.steps}")
                 continue
             if step % 10 == 0 or step == cfg.steps:
                 log.write(last)
@@ -679,6 +685,10 @@ def loop(
                 log.write({"step": step, "split": "val", "val_spp": val_spp, **val})
                 if log.tb:
                     log.images(step, *val_images(s.model, s.val_ds, device))
-            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps or stop.name:
                 save_checkpoint(run, s.model, s.optimiser, step, cfg, elapsed, info)
+            if stop.name:
+                raise Interrupted(
+                    stop.name, f"stopped at step {step} of {cfg.steps}; checkpoint.pt saved"
+                )
     return last

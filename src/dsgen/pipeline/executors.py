@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import queue
+import signal
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
@@ -18,8 +19,9 @@ from dsgen.pipeline.plan import Job, Task
 
 EXECUTORS = ("local", "ray")
 
-Tick = Callable[[int], None]
-"""Called with a number of views just finished."""
+Tick = Callable[[int, bool], None]
+"""Called with a number of views just finished, and whether they were kept from a stopped
+run's temporary rather than rendered."""
 
 _renderer = None
 
@@ -28,7 +30,9 @@ def local_renderer(job: Job, variant: str | None, threads: int):
     """This process's TaskRenderer for the job (one per process, reused across its tasks)."""
     global _renderer
     if _renderer is None or _renderer.job.cfg != job.cfg:
-        from dsgen import backend
+        from dsgen import backend, stopping
+
+        stopping.install()  # a worker stops cleanly on SIGTERM, as the driver does
 
         backend.variant(variant)  # before any renderer module is imported
         backend.set_threads(threads)
@@ -41,13 +45,20 @@ def local_renderer(job: Job, variant: str | None, threads: int):
 def run_task(
     job: Job, out: str, task: Task, variant: str | None, threads: int, ticks=None
 ) -> tuple[int, float, str]:
-    """Render one task (a process or Ray worker's entry point): (views, render seconds, variant)."""
+    """Render one task (a process or Ray worker's entry point): (views rendered, render seconds,
+    variant, views kept from a stopped run)."""
     renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
-    renderer.run_task(
-        Path(out), task, (lambda: ticks.put(1)) if ticks is not None else lambda: None
-    )
-    return task.count, renderer.render_seconds - before, renderer.variant
+    kept = []
+
+    def on_kept(n: int) -> None:
+        kept.append(n)
+        if ticks is not None:
+            ticks.put((n, True))
+
+    on_view = (lambda: ticks.put((1, False))) if ticks is not None else lambda: None
+    rendered = renderer.run_task(Path(out), task, on_view, on_kept)
+    return rendered, renderer.render_seconds - before, renderer.variant, sum(kept)
 
 
 def in_process(
@@ -57,7 +68,7 @@ def in_process(
     renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
     for task in tasks:
-        renderer.run_task(out, task, lambda: tick(1))
+        renderer.run_task(out, task, lambda: tick(1, False), lambda n: tick(n, True))
     return renderer.render_seconds - before, {renderer.variant}
 
 
@@ -85,13 +96,21 @@ def in_processes(
         workers, mp_context=ctx, initializer=_set_ticks, initargs=(ticks,)
     ) as pool:
         pending = {pool.submit(_pool_task, job, str(out), t, variant, threads) for t in tasks}
-        while pending:
-            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            _drain(ticks, tick)
-            for f in done:
-                _, s, v = f.result()  # a worker's exception (or death) stops the render here
-                seconds += s
-                variants.add(v)
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                _drain(ticks, tick)
+                for f in done:
+                    _, s, v, _ = f.result()  # a worker's exception (or death) stops the render
+                    seconds += s
+                    variants.add(v)
+        except BaseException:  # stopped (or failed): the workers stop too, keeping their work
+            for f in pending:
+                f.cancel()
+            for process in list(getattr(pool, "_processes", {}).values()):
+                if process.is_alive():
+                    os.kill(process.pid, signal.SIGTERM)
+            raise
         _drain(ticks, tick)
     return seconds, variants
 
@@ -99,7 +118,7 @@ def in_processes(
 def _drain(ticks, tick: Tick) -> None:
     while True:
         try:
-            tick(ticks.get_nowait())
+            tick(*ticks.get_nowait())
         except queue.Empty:
             return
 
@@ -110,10 +129,11 @@ def on_ray(
     """One Ray task per shard task (GPU tasks ask for a GPU), retried on worker failure."""
     seconds, variants = 0.0, set()
 
-    def done(result: tuple[int, float, str]) -> None:
+    def done(result: tuple[int, float, str, int]) -> None:
         nonlocal seconds
-        views, s, v = result
-        tick(views)
+        views, s, v, kept = result
+        tick(kept, True)
+        tick(views, False)
         seconds += s
         variants.add(v)
 
@@ -136,9 +156,14 @@ def ray_map(
         ray.init(address=address, log_to_driver=False)
     remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=3, retry_exceptions=True)(fn)
     pending = [remote.remote(*args) for args in calls]
-    while pending:
-        finished, pending = ray.wait(pending, num_returns=1)
-        done(ray.get(finished[0]))
+    try:
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            done(ray.get(finished[0]))
+    except BaseException:  # stopped: each running task gets a KeyboardInterrupt, keeping its work
+        for ref in pending:
+            ray.cancel(ref)
+        raise
 
 
 def threads_per_worker(workers: int) -> int:

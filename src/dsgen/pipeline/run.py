@@ -9,8 +9,9 @@ from pathlib import Path
 from dsgen.pipeline.plan import Job, RenderConfig, Task, check_config, resolve, save_config
 from dsgen.progress import Bar
 from dsgen.scene.recipe import load
+from dsgen.stopping import Interrupted, Stopped, signal_name
 from dsgen.storage import manifest
-from dsgen.storage.shards import remove_stale
+from dsgen.storage.shards import remove_stale, salvage
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,8 @@ class RenderReport:
 
     manifest: dict
     views: int
-    """Views rendered by this call (skipped shards not counted)."""
+    """Views rendered by this call (complete shards and views kept from a stopped run's
+    temporaries not counted)."""
     wall_s: float
     mitsuba_s: float
     """Seconds in the render-side calls (probe rays, attribute pass, reference), all workers."""
@@ -80,11 +82,30 @@ def render_dataset(
     todo = [t for t in mine if not (out / t.shard).exists()]
     load_needed(job, todo, variant, executor, workers)
     save_config(out, job.cfg)
-    seconds, variants = dispatch(
-        job, out, variant, mine, todo, show_progress, executor, address, workers
-    )
+    try:
+        seconds, variants, rendered = dispatch(
+            job, out, variant, mine, todo, show_progress, executor, address, workers
+        )
+    except (KeyboardInterrupt, Stopped) as e:
+        raise Interrupted(signal_name(e), progress_line(out, mine)) from None
     meta = {} if task_index is not None else finalize(job, out, variants)
-    return RenderReport(meta, sum(t.count for t in todo), time.perf_counter() - start, seconds)
+    return RenderReport(meta, rendered, time.perf_counter() - start, seconds)
+
+
+def progress_line(out: Path, tasks: list[Task]) -> str:
+    """How far a stopped render got: views done (complete shards and the samples its
+    temporaries keep for a rerun) and shards complete."""
+    complete = [t for t in tasks if (out / t.shard).exists()]
+    kept = 0
+    for t in tasks:
+        if t not in complete:
+            shard = out / t.shard
+            tmps = shard.parent.glob(f"{shard.name}.*.tmp")  # this run's own, too
+            whole = [sum(len(m) == 3 for _, m in salvage(tmp)) for tmp in tmps]
+            kept += max(whole, default=0)
+    views = sum(t.count for t in complete) + kept
+    total = sum(t.count for t in tasks)
+    return f"{views} of {total} views done, {len(complete)} of {len(tasks)} shards complete"
 
 
 def check_executor(executor: str, workers: int | None) -> None:
@@ -120,21 +141,30 @@ def dispatch(
     executor: str,
     address: str | None,
     workers: int,
-) -> tuple[float, set[str]]:
+) -> tuple[float, set[str], int]:
     """Run the tasks still to do on the executor with a progress bar over `mine`; (render
-    seconds, variants)."""
+    seconds, variants, views rendered)."""
     from dsgen.pipeline import executors
 
     total = sum(t.count for t in mine)
     done = total - sum(t.count for t in todo)
     with Bar(f"{job.cfg.effect} -> {out}", total, "views", done, show_progress) as bar:
-        tick = bar.advance
+        rendered = [0]
+
+        def tick(views: int, kept: bool = False) -> None:
+            (bar.skip if kept else bar.advance)(views)
+            rendered[0] += 0 if kept else views
+
         if executor == "ray":
-            return executors.on_ray(job, out, variant, todo, address, tick)
-        if workers == 1:  # this process keeps its own thread count (--threads)
-            return executors.in_process(job, out, variant, todo, 0, tick)
-        threads = executors.threads_per_worker(workers)
-        return executors.in_processes(job, out, variant, todo, workers, threads, tick)
+            seconds, variants = executors.on_ray(job, out, variant, todo, address, tick)
+        elif workers == 1:  # this process keeps its own thread count (--threads)
+            seconds, variants = executors.in_process(job, out, variant, todo, 0, tick)
+        else:
+            threads = executors.threads_per_worker(workers)
+            seconds, variants = executors.in_processes(
+                job, out, variant, todo, workers, threads, tick
+            )
+    return seconds, variants, rendered[0]
 
 
 def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = None) -> dict:

@@ -6,23 +6,30 @@ EXR encoding and tar writing of one view overlap the rendering of the next.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from dsgen import backend
+from dsgen import __version__, backend
 from dsgen.effects.base import ViewContext, make_params
 from dsgen.pipeline.plan import Job, Task
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
-from dsgen.sample import Sample, provenance, sample_key
+from dsgen.sample import Sample, decode, provenance, sample_key
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
 from dsgen.seeds import effect_rng
-from dsgen.storage.shards import ShardWriter, atomic_write
+from dsgen.storage.shards import (
+    DamagedShard,
+    ShardWriter,
+    atomic_write,
+    salvage,
+    stale_temporaries,
+)
 from dsgen.views import SurfaceSampler, ViewConfig, check_cameras, sample_view
 
 
@@ -114,14 +121,26 @@ class TaskRenderer:
         self.timings[key] = {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2}
         return Sample(key, attributes, out.reference, meta)
 
-    def run_task(self, out: Path, task: Task, on_view: Callable[[], None] = lambda: None) -> bool:
-        """Render and write one task's shard; False if it was already complete."""
+    def run_task(
+        self,
+        out: Path,
+        task: Task,
+        on_view: Callable[[], None] = lambda: None,
+        on_kept: Callable[[int], None] = lambda n: None,
+    ) -> int:
+        """Render and write one task's shard, resuming from the complete samples a stopped or
+        killed run left in a temporary of it (`resumable`); the views rendered by this call."""
         path = Path(out) / task.shard
         if path.exists():
-            return False
-        with ShardWriter(path) as writer, ThreadPoolExecutor(1) as encoder:
+            return 0
+        stale = stale_temporaries(path)
+        kept = self.resumable(task, stale)
+        with ShardWriter(path, resumable=True) as writer, ThreadPoolExecutor(1) as encoder:
+            for key, members in kept:
+                writer.write(key, members)
+            on_kept(len(kept))
             pending = None
-            for index in range(task.start, task.start + task.count):
+            for index in range(task.start + len(kept), task.start + task.count):
                 sample = self.render_view(task, index)
                 if pending is not None:
                     pending.result()
@@ -131,6 +150,8 @@ class TaskRenderer:
                 on_view()
             if pending is not None:
                 pending.result()
+        for tmp in stale:  # their samples are in the shard now
+            tmp.unlink(missing_ok=True)
         keys = [sample_key(task.scene, i) for i in range(task.start, task.start + task.count)]
         timing = timing_path(out, task.shard)
         timing.parent.mkdir(parents=True, exist_ok=True)
@@ -138,7 +159,57 @@ class TaskRenderer:
             timing,
             json.dumps({k: self.timings.pop(k) for k in keys if k in self.timings}, indent=1),
         )
-        return True
+        return task.count - len(kept)
+
+    def resumable(self, task: Task, stale: list[Path]) -> list[tuple[str, dict[str, bytes]]]:
+        """The longest run of samples, from the task's first view on, that one of the stale
+        temporaries of its shard holds complete and as this render writes them: whole tar
+        members, decodable EXRs, the expected key and view, and the json of this render (its
+        effect, parameters, spp, seed, recipe, buffers, variant and dsgen). A temporary of
+        another render is discarded with a message; a cut last sample is dropped."""
+        best: list[tuple[str, dict[str, bytes]]] = []
+        for tmp in stale:
+            good = []
+            for i, (key, members) in enumerate(salvage(tmp)):
+                why = self._mismatch(task, task.start + i, key, members)
+                if why == "incomplete":
+                    break
+                if why:
+                    print(
+                        f"dsgen: discarding '{tmp}' from view {task.start + i} on: {why}",
+                        file=sys.stderr,
+                    )
+                    break
+                good.append((key, members))
+            best = good if len(good) > len(best) else best
+        return best[: task.count]
+
+    def _mismatch(self, task: Task, index: int, key: str, members: dict[str, bytes]) -> str:
+        """'' if a salvaged sample is view `index` of this render, 'incomplete' if it is cut,
+        else what differs."""
+        if set(members) != {"attrs.exr", "ref.exr", "json"}:
+            return "incomplete"
+        if key != sample_key(task.scene, index):
+            return f"sample {key!r} where {sample_key(task.scene, index)!r} belongs"
+        try:
+            _, _, meta = decode(members)
+        except DamagedShard:
+            return "incomplete"
+        want = {
+            "split": task.split,
+            "spp": task.spp,
+            "seed": self.cfg.seed,
+            "effect": self.spec.name,
+            "effect_params": self.cfg.params,
+            "recipe": self.recipe_json(task.scene),
+            "attributes": [b.name for b in self.attrs],
+            "reference": self.ref.name,
+            "dsgen": __version__,
+            "variant": self.variant,
+            "view": index,
+        }
+        differ = sorted(k for k, v in want.items() if meta.get(k) != v)
+        return f"rendered with another configuration ({', '.join(differ)})" if differ else ""
 
 
 TIMING_DIR = "timing"

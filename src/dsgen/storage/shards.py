@@ -90,15 +90,24 @@ def _member(name: str, data: bytes) -> tuple[tarfile.TarInfo, io.BytesIO]:
 class ShardWriter:
     """Writes one shard to `<path>.<unique>.tmp` and renames it to `path` when closed cleanly.
 
-    An exception inside the `with` block removes the temporary file and leaves `path` untouched.
+    An exception inside the `with` block leaves `path` untouched and removes the temporary file;
+    a `resumable` writer stopped by a signal (Ctrl-C, SIGTERM: a BaseException that is no
+    Exception) keeps it instead, with its complete samples, for a rerun to resume from
+    (`salvage`).
     """
 
-    def __init__(self, path: Path, before_rename: Callable[[Path], None] | None = None):
+    def __init__(
+        self,
+        path: Path,
+        before_rename: Callable[[Path], None] | None = None,
+        resumable: bool = False,
+    ):
         self.path = Path(path)
         # Unique per writer: a retried or duplicated task never writes into another's file.
         self.tmp = owned_tmp(self.path)
         self.count = 0
         self.before_rename = before_rename
+        self.resumable = resumable
         """Called with the complete temporary file just before it is renamed into place (to
         record its checksum first, say)."""
 
@@ -116,6 +125,7 @@ class ShardWriter:
         self.count += 1
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        stopped = self.resumable and exc_type is not None and not issubclass(exc_type, Exception)
         try:
             self._tar.close()
             if exc_type is None:
@@ -123,7 +133,8 @@ class ShardWriter:
                     self.before_rename(self.tmp)
                 durable_replace(self.tmp, self.path)
         finally:
-            self.tmp.unlink(missing_ok=True)  # gone after a rename; removed after a failure
+            if not stopped:  # gone after a rename; removed after a failure
+                self.tmp.unlink(missing_ok=True)
 
 
 def atomic_write(path: Path, data: bytes | str) -> None:
@@ -165,6 +176,37 @@ def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
                 yield key, members
     except (tarfile.TarError, EOFError, zlib.error) as e:
         raise DamagedShard(f"shard '{path}' is damaged ({e}); run `dsgen verify`") from e
+
+
+def salvage(path: Path) -> list[tuple[str, dict[str, bytes]]]:
+    """The samples a cut shard (a temporary its writer left) holds from its start, (key,
+    {ext: bytes}) in order: every member read whole, grouped by key; reading stops at the first
+    member that is cut or damaged. The last sample may lack members: callers check."""
+    out: list[tuple[str, dict[str, bytes]]] = []
+    key, members = None, {}
+    try:
+        with tarfile.open(path, "r|") as tar:
+            for info in tar:
+                data = tar.extractfile(info).read()
+                if len(data) != info.size:
+                    break
+                k, _, ext = info.name.partition(".")
+                if k != key and members:
+                    out.append((key, members))
+                    members = {}
+                key = k
+                members[ext] = data
+    except (tarfile.TarError, EOFError, zlib.error, OSError):
+        pass  # the cut: what came before it stands
+    if members:
+        out.append((key, members))
+    return out
+
+
+def stale_temporaries(path: Path) -> list[Path]:
+    """The temporaries of shard `path` whose writers are gone (a rerun may resume from them)."""
+    path = Path(path)
+    return sorted(t for t in path.parent.glob(f"{path.name}.*{TMP_SUFFIX}") if is_stale(t))
 
 
 def count_samples(path: Path) -> int:
