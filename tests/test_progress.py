@@ -73,3 +73,15 @@ def test_a_render_in_a_job_log_reports_on_stderr(tmp_path):
         "3/3 views",
     ]
     assert done.stdout.startswith("wrote") and " views, " not in done.stdout
+
+
+def test_views_kept_from_a_stopped_run_count_as_done_not_as_speed(monkeypatch):
+    clock = Clock()
+    monkeypatch.setattr(progress.time, "perf_counter", clock)
+    out = io.StringIO()
+    with Bar("ao", 10, "views", every_s=0, stream=out) as bar:
+        bar.skip(4)  # salvaged from the temporary of the shard in flight
+        for _ in range(2):
+            clock.t += 1
+            bar.advance()
+    assert out.getvalue().splitlines()[-1] == "ao: 6/10 views, 0:02 elapsed, 1.00/s, 0:04 left"

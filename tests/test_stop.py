@@ -173,3 +173,27 @@ def test_train_checkpoints_on_sigterm_and_resumes_from_that_step(want, tmp_path)
     assert "step 400" in again.stdout
     rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert rows[-1]["step"] == 400
+
+
+def test_workers_forward_sigterm_and_the_rerun_completes(want, tmp_path):
+    """`--workers 2`: SIGTERM to the driver alone reaches the workers (forwarded), the line is
+    the same, and the rerun ends with the uninterrupted bytes."""
+    out = tmp_path / "w"
+    args = [*RENDER[:-1], "1", "--workers", "2", "--out", out]  # six one-view shards
+    p = dsgen(*args)
+    for line in p.stderr:
+        if " 1/6 views" in line:
+            p.send_signal(signal.SIGTERM)
+            break
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 143, err
+    last = err.strip().splitlines()[-1]
+    assert "dsgen: stopped by SIGTERM: " in last and "resume with: dsgen render" in last
+    command = shlex.split(last.split("resume with: ", 1)[1])
+    again = run(*command[1:])
+    assert again.returncode == 0, again.stderr
+    shards = sorted((out / "train").glob("*.tar"))
+    assert len(shards) == 6 and not list(out.rglob("*.tmp"))
+    want_views = [m for _, m in read_samples(want / SHARD)]
+    got_views = [m for s in shards for _, m in read_samples(s)]
+    assert got_views == want_views  # the same samples, one per shard
