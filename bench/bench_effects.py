@@ -167,14 +167,14 @@ def gi_vs_mitsuba(tmp: Path) -> None:
 
 
 def main() -> None:
-    from dsgen.effects import EFFECTS
+    from dsgen.effects import RENDERED
 
     backend.variant()
     header("dsgen effects benchmark")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         print(f"\n## 1. seconds per view, {SCENE}, 256x256, default spp, {VIEWS} views")
-        for name in EFFECTS:
+        for name in RENDERED:
             t0 = time.perf_counter()
             wall, ref, spp = per_view(name, tmp)
             print(
