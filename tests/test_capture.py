@@ -173,3 +173,52 @@ def test_bad_captures_are_one_line(tmp_path):
         result = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "o", *args)
         assert result.exit_code == 2 and message in result.output, result.output
         assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_sequences_split_whole_and_crops_resize_with_their_intrinsics(rendered, tmp_path):
+    """Two sequences: --test garden puts all of garden's frames in test and none in train;
+    --crop 40 --res 20 keeps the back-projection consistent (Ps projects through the stored K
+    to its pixel centre) and the normals unit and facing the camera."""
+    from dsgen.camera import project
+
+    two = tmp_path / "two"
+    ok = cli("render", "--effect", "ao", "--scenes", "courtyard,garden", "--views", "2",
+             "--val-fraction", "0", "--test-views", "2", "--res", "48", "--spp", "2",
+             "--test-spp", "2", "--attributes", "all", "--out", two)  # fmt: skip
+    assert ok.exit_code == 0, ok.output
+    assert cli("export-rgbd", two, "--out", tmp_path / "cap").exit_code == 0
+    assert sorted(p.name for p in (tmp_path / "cap").iterdir()) == ["courtyard", "garden"]
+    done = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "rs", "--test",
+               "garden", "--val-fraction", "0", "--crop", "40", "--res", "20", "--max-depth",
+               "60")  # fmt: skip
+    assert done.exit_code == 0, done.output
+    got = samples(tmp_path / "rs")
+    splits = {key: meta["split"] for key, (_, _, meta) in got.items()}
+    assert {k for k, s in splits.items() if s == "test"} == {"garden-000000", "garden-000001"}
+    assert {k for k, s in splits.items() if s == "train"} == {
+        "courtyard-000000",
+        "courtyard-000001",
+    }
+    for a, photo, meta in got.values():
+        assert photo.shape == (20, 20, 3)
+        m = a["mask"][..., 0] > 0
+        rows, cols = np.nonzero(m)
+        uv = project(np.array(meta["camera"]["K"]), a["Ps"][m].astype(np.float64))
+        np.testing.assert_allclose(uv[:, 0], cols + 0.5, atol=2e-2)
+        np.testing.assert_allclose(uv[:, 1], rows + 0.5, atol=2e-2)
+        np.testing.assert_allclose(np.linalg.norm(a["Ns"][m], axis=-1), 1, atol=1e-3)
+        assert np.all(np.sum(a["Ns"][m] * a["Ps"][m], -1) < 0)
+
+
+def test_an_ingest_reruns_as_a_no_op_and_refuses_another_into_its_folder(rendered, tmp_path):
+    import shutil
+
+    shutil.copytree(rendered / "rs", tmp_path / "rs")
+    before = {p: p.read_bytes() for p in sorted((tmp_path / "rs").rglob("*.tar"))}
+    same = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "rs", "--split-by",
+               "frame", "--val-fraction", "0", "--max-depth", "60")  # fmt: skip
+    assert same.exit_code == 0, same.output
+    assert {p: p.read_bytes() for p in sorted((tmp_path / "rs").rglob("*.tar"))} == before
+    other = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "rs", "--split-by",
+                "frame", "--val-fraction", "0.5", "--max-depth", "60")  # fmt: skip
+    assert other.exit_code == 2 and len(other.output.strip().splitlines()) == 1, other.output

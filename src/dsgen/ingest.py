@@ -373,7 +373,7 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     by_split = splits_of(cfg, seqs)
     if not any(by_split.values()):
         raise ValueError(f"'{src}' holds no matching colour and depth frames")
-    command = {**asdict(cfg), "src": str(src.resolve())}
+    command = json.loads(json.dumps({**asdict(cfg), "src": str(src.resolve())}))  # as stored
     claim(out, MARKER, command, "ingest")
     tasks = []
     for split, fs in by_split.items():
