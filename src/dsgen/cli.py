@@ -282,9 +282,15 @@ def augment_cmd(
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
     meta = augment_dataset(
-        dataset, out, transforms, allow_env_flips, True, executor, address,
+        dataset,
+        out,
+        transforms,
+        allow_env_flips,
+        True,
+        executor,
+        address,
         allow_capture_transforms,
-    )  # fmt: skip
+    )
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"augmented {out or dataset}: {counts} samples ({', '.join(transforms)})")
 
@@ -585,10 +591,12 @@ def _show(value) -> str:
 def write_envmaps(
     out: Annotated[
         Path | None,
-        _opt("Folder to write the maps into (default: where render reads them, DSGEN_ENVMAPS "
-             "or the checkout's textures/env)."),
+        _opt(
+            "Folder to write the maps into (default: where render reads them, DSGEN_ENVMAPS "
+            "or the checkout's textures/env)."
+        ),
     ] = None,
-):  # fmt: skip
+):
     """(Re)generate the built-in procedural environment maps (sky, studio) as EXR files."""
     from dsgen.scene.envmaps import builtin_dir, write_builtin
 

@@ -116,8 +116,10 @@ class IngestConfig:
             )
         if self.depth_scale is not None and not self.depth_scale > 0:
             raise ValueError(f"--depth-scale must be > 0, got {self.depth_scale}")
-        for name, v in (("--val-fraction", self.val_fraction), ("--test-fraction",
-                                                                 self.test_fraction)):  # fmt: skip
+        for name, v in (
+            ("--val-fraction", self.val_fraction),
+            ("--test-fraction", self.test_fraction),
+        ):
             if not 0 <= v < 1:
                 raise ValueError(f"{name} must be in [0, 1), got {v}")
         for name, v in (("--crop", self.crop), ("--res", self.res)):

@@ -31,8 +31,9 @@ def _colour(props: mi.Properties, name: str, default: float) -> mi.ScalarColor3f
         return mi.ScalarColor3f(value)
     if isinstance(value, mi.Object):  # {"type": "rgb", ...} in a dict scene: a texture
         value = mi.traverse(value)["value"]
-    return mi.ScalarColor3f(*(float(dr.slice(value[i]) if dr.is_jit_v(value) else value[i])
-                              for i in range(3)))  # fmt: skip
+    return mi.ScalarColor3f(
+        *(float(dr.slice(value[i]) if dr.is_jit_v(value) else value[i]) for i in range(3))
+    )
 
 
 class PhongBSDF(mi.BSDF):

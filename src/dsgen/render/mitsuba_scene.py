@@ -66,8 +66,10 @@ def scene_camera(sensor: mi.Sensor) -> Camera:
     keys = params.keys()
     if "x_fov" not in keys:
         raise ValueError(f"expected a 'perspective' sensor, got {type(sensor).__name__}")
-    shift = (float(dr.slice(params["principal_point_offset_x"])),
-             float(dr.slice(params["principal_point_offset_y"])))  # fmt: skip
+    shift = (
+        float(dr.slice(params["principal_point_offset_x"])),
+        float(dr.slice(params["principal_point_offset_y"])),
+    )
     film = sensor.film()
     if shift != (0.0, 0.0) or list(film.crop_size()) != list(film.size()):
         raise ValueError("a sensor with a shifted principal point or a film crop is not supported")

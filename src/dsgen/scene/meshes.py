@@ -293,8 +293,16 @@ def _load_mitsuba_xml(path: Path) -> list[Part]:
                 m = np.array(bsdf["reflectance.to_uv"].matrix, np.float64).reshape(3, 3)
                 uv = uv @ m[:2, :2].T + m[:2, 2]
             uv[:, 1] = 1.0 - uv[:, 1]  # Mitsuba's v points down the image; ours up (OBJ)
-        parts.append(Part(name, v, f, n if n is not None and len(n) == len(v) else None, uv,
-                          _bitmap(shape, path, name)))  # fmt: skip
+        parts.append(
+            Part(
+                name,
+                v,
+                f,
+                n if n is not None and len(n) == len(v) else None,
+                uv,
+                _bitmap(shape, path, name),
+            )
+        )
     if not parts:
         raise SceneError(f"cannot read mesh '{path}': it holds no meshes")
     return parts
