@@ -71,7 +71,7 @@ def errors(command):
 
     @functools.wraps(command)
     def wrapped(*args, **kwargs):
-        from dsgen.stopping import EXIT_CODES, Interrupted, Stopped
+        from dsgen.stopping import EXIT_CODES, Interrupted, Stopped, signal_name
 
         try:
             return command(*args, **kwargs)
@@ -84,7 +84,7 @@ def errors(command):
             )
             raise typer.Exit(e.code) from None
         except (KeyboardInterrupt, Stopped) as e:
-            name = e.name if isinstance(e, Stopped) else "SIGINT"
+            name = signal_name(e)
             typer.echo(f"dsgen: interrupted ({name})", err=True)
             raise typer.Exit(EXIT_CODES[name]) from None
         except Exception as e:

@@ -123,26 +123,16 @@ def augment_dataset(
     total = sum(counts[s] for s in shards) * len(todo)
     done = total - sum(counts[rel] for rel, _ in jobs) * len(todo)
     try:
-        write_augmented(ds, meta, jobs, todo, total, done, show_progress, executor, address)
+        with Bar("augment", total, "samples", done, show_progress) as bar:
+            if executor == "ray":
+                calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
+                executors.ray_map(augment_shard, calls, bar.advance, address)
+            else:
+                for rel, target in jobs:
+                    bar.advance(augment_shard(ds / rel, target, todo, meta))
     except (KeyboardInterrupt, Stopped) as e:
         whole = sum((out / t).exists() for t in targets.values())
         raise Interrupted(signal_name(e), f"{whole} of {len(targets)} shards written") from None
-    return finish_augment(ds, out, meta, in_place, transforms, allow_env_flips, targets, listed)
-
-
-def write_augmented(ds, meta, jobs, todo, total, done, show_progress, executor, address) -> None:
-    """Write every (source shard, target) of `jobs` with the transforms `todo`."""
-    with Bar("augment", total, "samples", done, show_progress) as bar:
-        if executor == "ray":
-            calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
-            executors.ray_map(augment_shard, calls, bar.advance, address)
-        else:
-            for rel, target in jobs:
-                bar.advance(augment_shard(ds / rel, target, todo, meta))
-
-
-def finish_augment(ds, out, meta, in_place, transforms, allow_env_flips, targets, listed) -> dict:
-    """Drop an interrupted run's temporaries, copy render.json, write the manifest."""
     remove_stale(out)  # left by an interrupted run
     if not in_place and (ds / "render.json").exists():
         atomic_write(out / "render.json", (ds / "render.json").read_bytes())

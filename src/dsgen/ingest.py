@@ -17,7 +17,6 @@ out of [min_depth, max_depth], at a discontinuity, or where no normal can be for
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,7 +30,7 @@ from dsgen.sample import IDENTITY, Sample, sample_key
 from dsgen.scene.textures import srgb_to_linear
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import manifest
-from dsgen.storage.shards import ShardWriter, atomic_write, remove_stale
+from dsgen.storage.shards import ShardWriter, atomic_write, read_samples, remove_stale, sha256
 
 STORED = [ATTRIBUTES[n] for n in ("Ps", "Ns", "Ds", "mask")]
 """What a captured sample stores beside its photograph."""
@@ -290,10 +289,6 @@ def buffers(depth: np.ndarray, k: Intrinsics, cfg: IngestConfig) -> dict[str, np
     }
 
 
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def sample_of(frame: Frame, split: str, cfg: IngestConfig, calib) -> Sample:
     k0, scale = calib
     colour = np.asarray(Image.open(frame.rgb).convert("RGB"), np.float64) / 255.0
@@ -396,8 +391,9 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
                     writer.write(s.key, s.members(STORED, REFERENCES["RGB"]))
                     bar.advance()
     remove_stale(out)
-    first = next(iter(shards.values()))[1][0]
-    h, w = sample_of(first, "train", cfg, intrinsics[first.sequence]).reference.shape[:2]
+    _, members = next(read_samples(out / next(iter(shards))))  # the size the frames have
+    camera = json.loads(members["json"])["camera"]
+    w, h = camera["width"], camera["height"]
     config = {
         "effect": "rs",
         "res": None,

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import signal
 import threading
-from contextlib import contextmanager
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -45,19 +44,6 @@ def install() -> None:
     """SIGTERM raises Stopped in the main thread (a no-op outside it)."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise)
-
-
-@contextmanager
-def stoppable():
-    """Within: SIGTERM raises Stopped; the previous handler is restored after."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _raise)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 class Requests:

@@ -159,48 +159,53 @@ def durable_replace(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _by_key(members: Iterator[tuple[str, bytes]]) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """(key, {ext: bytes}) per sample from tar members (name, bytes) in the order written."""
+    key, sample = None, {}
+    for name, data in members:
+        k, _, ext = name.partition(".")
+        if k != key and sample:
+            yield key, sample
+            sample = {}
+        key = k
+        sample[ext] = data
+    if sample:
+        yield key, sample
+
+
+def _members(path: Path) -> Iterator[tuple[str, bytes]]:
+    with tarfile.open(path, "r") as tar:
+        for info in tar:
+            yield info.name, tar.extractfile(info).read()
+
+
 def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
     """Yield (key, {ext: bytes}) per sample of a shard, in the order they were written; a tar
     that cannot be read raises DamagedShard naming the shard."""
     try:
-        with tarfile.open(path, "r") as tar:
-            key, members = None, {}
-            for info in tar:
-                k, _, ext = info.name.partition(".")
-                if k != key and members:
-                    yield key, members
-                    members = {}
-                key = k
-                members[ext] = tar.extractfile(info).read()
-            if members:
-                yield key, members
+        yield from _by_key(_members(path))
     except (tarfile.TarError, EOFError, zlib.error) as e:
         raise DamagedShard(f"shard '{path}' is damaged ({e}); run `dsgen verify`") from e
 
 
-def salvage(path: Path) -> list[tuple[str, dict[str, bytes]]]:
-    """The samples a cut shard (a temporary its writer left) holds from its start, (key,
-    {ext: bytes}) in order: every member read whole, grouped by key; reading stops at the first
-    member that is cut or damaged. The last sample may lack members: callers check."""
-    out: list[tuple[str, dict[str, bytes]]] = []
-    key, members = None, {}
+def _whole_members(path: Path) -> Iterator[tuple[str, bytes]]:
+    """The members of a possibly cut tar read whole from its start; the first member that is
+    cut or damaged ends them."""
     try:
         with tarfile.open(path, "r|") as tar:
             for info in tar:
                 data = tar.extractfile(info).read()
                 if len(data) != info.size:
-                    break
-                k, _, ext = info.name.partition(".")
-                if k != key and members:
-                    out.append((key, members))
-                    members = {}
-                key = k
-                members[ext] = data
+                    return
+                yield info.name, data
     except (tarfile.TarError, EOFError, zlib.error, OSError):
-        pass  # the cut: what came before it stands
-    if members:
-        out.append((key, members))
-    return out
+        return
+
+
+def salvage(path: Path) -> list[tuple[str, dict[str, bytes]]]:
+    """The samples a cut shard (a temporary its writer left) holds from its start, (key,
+    {ext: bytes}) in order. The last sample may lack members: callers check."""
+    return list(_by_key(_whole_members(path)))
 
 
 def stale_temporaries(path: Path) -> list[Path]:

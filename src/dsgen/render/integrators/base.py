@@ -5,15 +5,12 @@ from __future__ import annotations
 
 import mitsuba as mi
 
-from dsgen.render.estimate import Radiance
 from dsgen.render.shading import primary_hit
 
 
 class ReferenceIntegrator(mi.SamplingIntegrator):
-    """A SamplingIntegrator whose `sample` is the radiance of `kernel(scene)`."""
-
-    def kernel(self, scene: mi.Scene) -> Radiance:
-        raise NotImplementedError
+    """A SamplingIntegrator whose `sample` is the radiance of the subclass's `kernel(scene) ->
+    Radiance`."""
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         ray = mi.Ray3f(ray)
