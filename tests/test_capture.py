@@ -222,3 +222,41 @@ def test_an_ingest_reruns_as_a_no_op_and_refuses_another_into_its_folder(rendere
     other = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "rs", "--split-by",
                 "frame", "--val-fraction", "0.5", "--max-depth", "60")  # fmt: skip
     assert other.exit_code == 2 and len(other.output.strip().splitlines()) == 1, other.output
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--test", "nowhere"), "--test names unknown sequences ['nowhere']"),
+        (("--crop", "100"), "--crop 100 exceeds the 48x48 frame"),
+        (("--min-depth", "5", "--max-depth", "1"), "0 < min < max"),
+        (("--depth-scale", "0"), "--depth-scale must be > 0"),
+        (("--val-fraction", "1"), "--val-fraction must be in [0, 1)"),
+        (("--shard-size", "0"), "--shard-size must be >= 1"),
+        (("--res", "4"), "--res must be >= 8 pixels"),
+    ],
+)
+def test_bad_ingest_options_are_one_line_and_write_nothing(rendered, tmp_path, args, message):
+    result = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "o", *args)
+    assert result.exit_code == 2 and message in result.output, result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_bad_captures_and_exports_are_one_line(rendered, tmp_path):
+    (tmp_path / "empty").mkdir()
+    ds, export = rendered / "ds", "export-rgbd"
+    cases = [
+        (("ingest", "rgbd", tmp_path / "empty", "--out", tmp_path / "o"), "holds no RGB-D"),
+        (("ingest", "rgbd", tmp_path / "nope", "--out", tmp_path / "o"), "is not a folder"),
+        ((export, ds, "--out", rendered / "cap"), "is not empty"),
+        ((export, ds, "--out", tmp_path / "x", "--colour", "F"), "stores no 'F'"),
+        ((export, ds, "--out", tmp_path / "y", "--depth-scale", "1e5"), "lower --depth-scale"),
+    ]
+    for args, message in cases:
+        result = cli(*args)
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+        assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists() and not (tmp_path / "x").exists()
+    assert not (tmp_path / "y").exists() and not list(
+        tmp_path.glob("*.tmp")
+    )  # nothing half-written

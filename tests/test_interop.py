@@ -283,3 +283,16 @@ def test_upgrade_refuses_a_damaged_shard_and_writes_nothing(tmp_path):
     result = CliRunner().invoke(app, ["upgrade", str(ds)])
     assert result.exit_code == 2 and "differs from dataset.json" in result.output
     assert tree(ds) == before
+
+
+def test_a_data_set_from_a_newer_dsgen_is_refused_by_readers_and_upgrade(tmp_path):
+    ds = copy_format1(tmp_path, "dof")
+    meta = json.loads((ds / "dataset.json").read_text())
+    (ds / "dataset.json").write_text(json.dumps({**meta, "format": 3}))
+    before = tree(ds)
+    for args in (("verify", ds), ("upgrade", ds)):
+        result = CliRunner().invoke(app, [str(a) for a in args])
+        assert result.exit_code == 2, result.output
+        assert "format 3" in result.output and "use a newer dsgen" in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert tree(ds) == before

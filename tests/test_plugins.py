@@ -210,3 +210,32 @@ def test_dof_is_dsgen_direct_through_mitsubas_thinlens_sensor(tmp_path, mi, dsge
     sharp = dsgen_view.attributes["L"]
     assert np.abs(ours - sharp).mean() > 3 * np.abs(ours - theirs).mean()  # blurred, alike
     np.testing.assert_allclose(theirs.mean((0, 1)), ours.mean((0, 1)), rtol=0.02)
+
+
+def test_scenes_the_plugins_cannot_read_are_refused_clearly(tmp_path, mi):
+    """No point emitter for the direct light, or a sensor that is not a centred perspective
+    one: one error naming what is missing, not a wrong image."""
+    import dsgen.render.plugins  # noqa: F401
+
+    xml = write_xml(tmp_path, '<integrator type="dsgen_direct"/>')
+    text = xml.read_text()
+    start = text.index('<emitter type="point">')
+    xml.write_text(text[:start] + text[text.index("</emitter>") + len("</emitter>") :])
+    assert "no point emitter" in failure(lambda: mi.render(mi.load_file(str(xml))))
+    ortho = write_xml(tmp_path, '<integrator type="dsgen_gbuffer"/>')
+    fov = '<float name="fov" value="50.0"/><string name="fov_axis" value="x"/>'
+    text = ortho.read_text().replace('type="perspective"', 'type="orthographic"')
+    ortho.write_text(text.replace(fov, ""))
+    assert "expected a 'perspective' sensor" in failure(lambda: mi.render(mi.load_file(str(ortho))))
+
+
+def failure(call) -> str:
+    """The messages of the exception `call` raises and of its causes (mi.render wraps the
+    integrator's ValueError in a RuntimeError)."""
+    with pytest.raises(Exception) as caught:
+        call()
+    e, messages = caught.value, []
+    while e is not None:
+        messages.append(str(e))
+        e = e.__cause__ or e.__context__
+    return " | ".join(messages)

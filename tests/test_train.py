@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -542,3 +543,14 @@ def test_tensorboard_logs_validation_rate_and_images(datasets, tmp_path):
     (image_tag,) = tags["images"]
     shots = events.Images(image_tag)
     assert [s.step for s in shots] == [10, 20] and shots[0].width == 2 * shots[0].height
+
+
+def test_export_without_onnx_names_the_extra(datasets, tmp_path, monkeypatch):
+    from dsgen.evaluate import export_onnx
+
+    cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "r"), steps=1, batch_size=2)
+    train(cfg, show_progress=False)
+    monkeypatch.setitem(sys.modules, "onnx", None)  # import onnx raises ImportError
+    with pytest.raises(ValueError, match=r"pip install 'dsgen\[onnx\]'"):
+        export_onnx(tmp_path / "r", tmp_path / "r.onnx")
+    assert not (tmp_path / "r.onnx").exists()

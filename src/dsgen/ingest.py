@@ -18,6 +18,8 @@ out of [min_depth, max_depth], at a discontinuity, or where no normal can be for
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -30,7 +32,14 @@ from dsgen.sample import IDENTITY, Sample, sample_key
 from dsgen.scene.textures import srgb_to_linear
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import manifest
-from dsgen.storage.shards import ShardWriter, atomic_write, read_samples, remove_stale, sha256
+from dsgen.storage.shards import (
+    ShardWriter,
+    atomic_write,
+    owned_tmp,
+    read_samples,
+    remove_stale,
+    sha256,
+)
 
 STORED = [ATTRIBUTES[n] for n in ("Ps", "Ns", "Ds", "mask")]
 """What a captured sample stores beside its photograph."""
@@ -223,22 +232,45 @@ def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np
     return np.maximum(raw, 0.0)
 
 
+def fitted_size(w: int, h: int, cfg: IngestConfig) -> tuple[int, int]:
+    """(width, height) of a w x h frame after --crop and --res; one clear error where they do
+    not fit it."""
+    if cfg.crop:
+        if cfg.crop > min(h, w):
+            raise ValueError(f"--crop {cfg.crop} exceeds the {w}x{h} frame")
+        w = h = cfg.crop
+    if cfg.res and cfg.res != w:
+        if h != w:
+            raise ValueError(f"--res needs square frames (or --crop), got {w}x{h}")
+        w = h = cfg.res
+    return w, h
+
+
+def check_frames(by_split: dict[str, list[Frame]], cfg: IngestConfig) -> None:
+    """Every frame's colour fits --crop and --res and all come out one size (read from the
+    image headers, before anything is written)."""
+    sizes = {}
+    for f in (f for fs in by_split.values() for f in fs):
+        with Image.open(f.rgb) as image:
+            sizes.setdefault(fitted_size(*image.size, cfg), f.rgb)
+    if len(sizes) > 1:
+        shown = ", ".join(f"{w}x{h} ({path.name})" for (w, h), path in sizes.items())
+        raise ValueError(f"frames come out in different sizes: {shown}; use --crop or --res")
+
+
 def fit(colour: np.ndarray, depth: np.ndarray, k: Intrinsics, cfg: IngestConfig):
     """Crop and resize colour (area filter) and depth (nearest), with the intrinsics."""
     h, w = depth.shape
     if colour.shape[:2] != (h, w):
         raise ValueError(f"colour {colour.shape[1]}x{colour.shape[0]} and depth {w}x{h} differ")
+    fitted_size(w, h, cfg)
     if cfg.crop:
-        if cfg.crop > min(h, w):
-            raise ValueError(f"--crop {cfg.crop} exceeds the {w}x{h} frame")
         top, left = (h - cfg.crop) // 2, (w - cfg.crop) // 2
         colour = colour[top : top + cfg.crop, left : left + cfg.crop]
         depth = depth[top : top + cfg.crop, left : left + cfg.crop]
         k = Intrinsics(k.fx, k.fy, k.cx - left, k.cy - top)
         h = w = cfg.crop
     if cfg.res and cfg.res != w:
-        if h != w:
-            raise ValueError(f"--res needs square frames (or --crop), got {w}x{h}")
         s = cfg.res / w
         image = Image.fromarray(np.clip(colour * 255 + 0.5, 0, 255).astype(np.uint8))
         colour = np.asarray(image.resize((cfg.res, cfg.res), Image.Resampling.BOX)) / 255.0
@@ -370,6 +402,7 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     by_split = splits_of(cfg, seqs)
     if not any(by_split.values()):
         raise ValueError(f"'{src}' holds no matching colour and depth frames")
+    check_frames(by_split, cfg)
     command = json.loads(json.dumps({**asdict(cfg), "src": str(src.resolve())}))  # as stored
     claim(out, MARKER, command, "ingest")
     tasks = []
@@ -424,9 +457,6 @@ def export_rgbd(
     """Write a rendered data set as TUM-style captures, one sequence per scene: colour (the
     buffer `colour`, or 'reference') as 8-bit sRGB, Ds as 16-bit PNG in 1 / depth_scale m,
     intrinsics.json; the number of frames written."""
-    from dsgen.datasets import iter_samples
-    from dsgen.sample import decode
-
     ds, out = Path(ds), Path(out)
     meta = manifest.read(ds)
     manifest.check_shards(ds, meta)
@@ -438,6 +468,23 @@ def export_rgbd(
         raise ValueError(f"'{ds}' stores no Ds (render with --attributes all)")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"--out '{out}' is not empty; expected a new folder")
+    final, out = out, owned_tmp(out)  # written whole, then renamed: a failure leaves nothing
+    try:
+        written = _export(ds, meta, out, colour, exposure, depth_scale)
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    if final.exists():
+        final.rmdir()  # empty, checked above
+    os.replace(out, final)
+    return written
+
+
+def _export(ds: Path, meta: dict, out: Path, colour: str, exposure: float, depth_scale: float):
+    """export_rgbd's writing, into the folder `out`."""
+    from dsgen.datasets import iter_samples
+    from dsgen.sample import decode
+
     written = 0
     lists: dict[str, list[str]] = {}
     for shard, key, members in iter_samples(ds, meta):
