@@ -4,7 +4,8 @@ side by side in one run on courtyard at 256 x 256.
 
 ao: primary per pixel + 1 occlusion ray per sample; do: + 2 (cosine and map-sampled directions);
 gi: + a bounce intersection and the shadow ray from its hit; ibl needs no ray per sample (its
-raw limit is the primary pass alone).
+raw limit is the primary pass alone). The raw rays run through `estimate` like the reference
+(same lanes, same sample loop), so the ratio is what shading costs on top of the rays.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ def main() -> None:
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import ViewContext, make_params
     from dsgen.render.attributes import render_attributes
-    from dsgen.render.estimate import MAX_LANES, PixelHits
+    from dsgen.render.estimate import estimate
     from dsgen.render.geometry import RenderScene
     from dsgen.render.materials import MaterialTable, TexturePool
+    from dsgen.render.shading import Radiance, first_hit
     from dsgen.scene import recipe, textures
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
@@ -39,34 +41,29 @@ def main() -> None:
                        SurfaceSampler(scene))  # fmt: skip
     table = MaterialTable(view.materials, rs.origins, TexturePool(pool))
     attrs = render_attributes(rs, view.camera, view.light, table)
-    pixels = view.camera.width * view.camera.height
-    sampler = mi.load_dict({"type": "independent"})
     light = mi.Point3f(*view.light.position)
 
-    def raw(effect: str, spp: int) -> None:
-        """Only the rays: one primary per pixel, then the effect's secondary rays per sample,
-        in launches of as many lanes as `estimate` uses."""
-        hits = PixelHits(rs.mi_scene, view.camera)
-        per_pass = max(1, min(spp, MAX_LANES // pixels))
-        for done in range(0, spp, per_pass):
-            secondary(effect, hits, min(per_pass, spp - done), done)
+    def rays_only(effect: str) -> Radiance:
+        """A kernel that casts the effect's secondary rays from the shared first hit and
+        nothing else, run by `estimate` as the reference is (same lanes, same loop)."""
 
-    def secondary(effect: str, hits, spp: int, call: int) -> None:
-        n = pixels * spp
-        sampler.seed(call, n)
-        _, (si, hit, normal) = hits.lanes(dr.arange(mi.UInt32, n) // spp)
-        out = mi.Float(0.0)
-        for _ in range({"ao": 1, "do": 2, "gi": 1, "ibl": 0}[effect]):
-            d = mi.Frame3f(normal).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
-            ray = si.spawn_ray(d)
-            ray.maxt = 1.0
-            if effect == "gi":
-                sy = rs.mi_scene.ray_intersect(ray, hit)
-                found = hit & sy.is_valid()
-                out += dr.select(rs.mi_scene.ray_test(sy.spawn_ray_to(light), found), 0.0, 1.0)
-            else:
-                out += dr.select(rs.mi_scene.ray_test(ray, hit), 0.0, 1.0)
-        np.array(dr.block_sum(out, spp))
+        def sample(first, sampler):
+            si, hit, normal = first
+            out = mi.Float(0.0)
+            for _ in range({"ao": 1, "do": 2, "gi": 1, "ibl": 0}[effect]):
+                local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
+                ray = si.spawn_ray(mi.Frame3f(normal).to_world(local))
+                ray.maxt = 1.0
+                if effect == "gi":
+                    sy = rs.mi_scene.ray_intersect(ray, hit)
+                    found = hit & sy.is_valid()
+                    blocked = rs.mi_scene.ray_test(sy.spawn_ray_to(light), found)
+                else:
+                    blocked = rs.mi_scene.ray_test(ray, hit)
+                out += dr.select(blocked, 0.0, 1.0)
+            return mi.Color3f(out)
+
+        return Radiance(first_hit, sample)
 
     print(f"{'effect':<6} {'spp':>4} {'reference s':>12} {'unique rays s':>14} {'ratio':>6}")
     for effect, spp in SPP.items():
@@ -74,7 +71,8 @@ def main() -> None:
         renderer = spec.make_renderer(make_params(spec, {}))
         ctx = ViewContext(rs, view, table, attrs, spp, np.random.default_rng(0))
         t_ref = best_of(lambda: renderer(ctx), 3)  # noqa: B023  (timed now, in this iteration)
-        t_raw = best_of(lambda: raw(effect, spp), 3)  # noqa: B023
+        raw = rays_only(effect)
+        t_raw = best_of(lambda: estimate(view.camera, rs.mi_scene, raw, spp, 0), 3)  # noqa: B023
         print(
             f"{effect:<6} {spp:>4} {t_ref:>12.3f} {t_raw:>14.3f} {t_ref / t_raw:>6.2f}", flush=True
         )

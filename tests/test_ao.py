@@ -137,9 +137,9 @@ def test_agrees_with_mitsuba_path_tracer_under_white_sky(mi, tmp_path):
 
 
 def test_a_1024_spp_512px_reference_needs_no_more_memory_than_64_spp(tmp_path):
-    """Launches are capped at estimate.MAX_LANES samples, so the peak memory of a reference does
-    not grow with spp: a 1024-spp 512 x 512 AO reference, in its own process, peaks within 10 %
-    (plus 64 MiB) of a 64-spp one."""
+    """Each lane loops over its samples and writes only their sum (`estimate`), so the peak
+    memory of a reference does not grow with spp: a 1024-spp 512 x 512 AO reference, in its own
+    process, peaks within 10 % (plus 64 MiB) of a 64-spp one."""
     import subprocess
     import sys
 

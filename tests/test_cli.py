@@ -352,7 +352,7 @@ def inspect_empty():
     return inspect.Parameter.empty
 
 
-def test_cli_conventions():
+def test_cli_conventions(monkeypatch):
     """--version from the package metadata, -h everywhere, shell completion, no one-letter long
     options, one --out for every command's output, --workers meaning render processes only."""
     from importlib.metadata import version
@@ -362,7 +362,11 @@ def test_cli_conventions():
     runner = CliRunner()
     result = runner.invoke(app, ["--version"])
     assert result.exit_code == 0 and result.output.strip() == f"dsgen {version('dsgen')}"
-    assert runner.invoke(app, ["--show-completion", "bash"]).exit_code == 0
+    # The shell is detected from the parent processes (shellingham), which a job without a
+    # terminal may not reveal: pin it, so the test checks completion and not the runner.
+    monkeypatch.setattr("typer.completion._get_shell_name", lambda: "bash")
+    completion = runner.invoke(app, ["--show-completion"])
+    assert completion.exit_code == 0 and "complete -o default" in completion.output
     group = typer.main.get_command(app)
     commands = {name: cmd for name, cmd in group.commands.items() if name != "scenes"}
     assert runner.invoke(app, ["-h"]).exit_code == 0

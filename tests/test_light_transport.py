@@ -210,7 +210,8 @@ def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
 
 def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
     """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
-    a coarse map), and the density `sample` returns is `pdf` of the direction it returns."""
+    a coarse map), and the density and radiance `sample` returns are `pdf` and `eval` of the
+    direction it returns."""
     import drjit as dr
 
     from dsgen.render.environment import Environment, alias_table
@@ -227,7 +228,8 @@ def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(
     draws = 1 << 21
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(0, draws)
-    d, pdf = env.sample(sampler.next_2d(), mi.Bool(True))
+    d, pdf, uv = env.sample(sampler.next_2d(), mi.Bool(True))
+    le = env.lookup(uv)
     counts = np.zeros(n)
     u = np.mod(np.arctan2(np.array(d.x), -np.array(d.z)) / (2 * np.pi), 1.0)
     v = np.arccos(np.clip(np.array(d.y), -1, 1)) / np.pi
@@ -237,5 +239,12 @@ def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(
     expected = pmf * draws
     chi2 = ((counts - expected) ** 2 / expected).sum()
     assert chi2 < n + 6 * np.sqrt(2 * n), chi2  # about n degrees of freedom
-    np.testing.assert_allclose(np.array(pdf), np.array(env.pdf(d, mi.Bool(True))), rtol=1e-5)
+    # The density is the drawn pixel's; a direction that float rounding puts on the
+    # neighbour's side of a pixel edge may look up the neighbour's.
+    le_d, pdf_d = env.eval_pdf(d, mi.Bool(True))
+    np.testing.assert_array_equal(np.array(pdf_d), np.array(env.pdf(d, mi.Bool(True))))
+    differs = ~np.isclose(np.array(pdf_d), np.array(pdf), rtol=1e-5)
+    on_edge = np.minimum(np.abs(u * 16 - np.round(u * 16)), np.abs(v * 8 - np.round(v * 8))) < 1e-4
+    assert differs.sum() < 1e-4 * draws and on_edge[differs].all(), differs.sum()
+    np.testing.assert_allclose(np.array(le_d), np.array(le), rtol=2e-3, atol=1e-3)
     assert dr.width(d) == draws

@@ -87,8 +87,10 @@ def make_renderer(params: MBParams):
             for i, (t, spp) in enumerate(zip(shutter, per_time, strict=True)):
                 origins = move({k: (t - 0.5) * D for k, D in motion.items()})
                 radiance = shade(ctx.rs, ctx.table.moved(origins), ctx.view.light)
+                # Direct light through a pixel centre has no random part: all of an instant's
+                # spp samples are the same value, so one stands for them.
                 seed = ctx.view.seed + 7919 * i
-                image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, spp, seed)
+                image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, 1, seed)
                 total = total + spp * image
         F = flow(ctx.attributes, motion, ctx.view.camera)
         names = [ctx.rs.source.objects[k].name for k in motion]

@@ -18,11 +18,21 @@ from dsgen.render.shading import direct_light, shading_normal
 from dsgen.scene.model import PointLight
 
 
-def to_numpy(a, hw: tuple[int, int]) -> np.ndarray:
-    """(H, W, C) float32 numpy array from a drjit array of width H*W."""
-    x = np.array(a, dtype=np.float32)
-    x = x.reshape(-1, 1) if x.ndim == 1 else x.T if x.shape[0] != hw[0] * hw[1] else x
-    return x.reshape(hw[0], hw[1], -1)
+def to_numpy(out: dict, hw: tuple[int, int]) -> dict[str, np.ndarray]:
+    """Each drjit array of `out` (width H*W) as an (H, W, C) float32 numpy view into one block
+    of channel planes, evaluated in one kernel and each component copied once as it lies.
+    Converting array by array interleaved each in a kernel of its own and copied it twice
+    (17 ms of 45 at 512 x 512)."""
+    parts = {name: list(v) if dr.size_v(v) == 3 else [v] for name, v in out.items()}
+    dr.eval(*out.values())
+    planes = np.empty((sum(len(c) for c in parts.values()), *hw), np.float32)
+    views, k = {}, 0
+    for name, components in parts.items():
+        for i, c in enumerate(components):
+            planes[k + i].reshape(-1)[:] = c.numpy()  # a constant (width 1) broadcasts
+        views[name] = planes[k : k + len(components)].transpose(1, 2, 0)
+        k += len(components)
+    return views
 
 
 def gbuffer(
@@ -56,16 +66,16 @@ def gbuffer(
     }
 
 
-def camera_space(arrays: dict[str, np.ndarray], camera: Camera) -> dict[str, np.ndarray]:
-    """The G-buffer as stored: Ps, Ns and Ds added in the camera's (OpenCV) space, as pure
-    numpy, Ps = R^T (p - o), Ns = R^T Nw (exactly 0 on background); float32."""
-    arrays = dict(arrays)
-    mask = arrays["mask"]
-    R, origin = camera.rotation, camera.origin
-    arrays["Ps"] = ((arrays.pop("p") - origin) @ R) * mask
-    arrays["Ns"] = arrays["Nw"] @ R
-    arrays["Ds"] = arrays["Ps"][..., 2:3].copy()
-    return {k: v.astype(np.float32, copy=False) for k, v in arrays.items()}
+def camera_space(out: dict, camera: Camera) -> dict:
+    """The G-buffer as stored: Ps, Ns and Ds added in the camera's (OpenCV) space on the
+    device, Ps = R^T (p - o) and Ns = R^T Nw (both exactly 0 on background), 'p' dropped."""
+    out = dict(out)
+    R = jit.matrix3(camera.rotation.T)
+    hit = out["mask"] > 0
+    out["Ps"] = dr.select(hit, R @ (out.pop("p") - jit.point(camera.origin)), 0.0)
+    out["Ns"] = R @ out["Nw"]
+    out["Ds"] = out["Ps"].z
+    return out
 
 
 def render_attributes(
@@ -76,10 +86,11 @@ def render_attributes(
     position, intensity = jit.point(light.position), jit.color(light.intensity)
     ray = pixel_centre_rays(camera)
     si, out = gbuffer(rs.mi_scene, ray, view_materials(rs, table), position, intensity)
+    out = camera_space(out, camera)
     obj = rs.object_index(si)
-    dr.eval(obj, *out.values())
+    dr.schedule(obj)  # in the same kernel as the buffers
     hw = (camera.height, camera.width)
-    arrays = camera_space({k: to_numpy(v, hw) for k, v in out.items()}, camera)
+    arrays = to_numpy(out, hw)
     mask = arrays["mask"]
     arrays["object"] = np.where(mask[..., 0] > 0, np.array(obj, np.int32).reshape(hw), -1)
     return arrays

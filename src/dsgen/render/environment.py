@@ -59,7 +59,8 @@ class Environment:
 
     def __init__(self, image: np.ndarray):
         self.height, self.width = image.shape[:2]
-        self.data = mi.Float(np.ascontiguousarray(image, np.float32).ravel())
+        rgba = np.concatenate([image, np.zeros_like(image[..., :1])], axis=-1)
+        self.data = mi.Float(np.ascontiguousarray(rgba, np.float32).ravel())
         lum = image @ np.array([0.2126, 0.7152, 0.0722], np.float32)
         sin_theta = np.sin((np.arange(self.height) + 0.5) / self.height * np.pi)[:, None]
         weight = (np.maximum(lum, 0) + FLOOR * max(lum.mean(), 1e-6)) * sin_theta
@@ -82,19 +83,50 @@ class Environment:
         )
         return index, dr.clip(rest, 0.0, 0.99999994)
 
-    def _pixel(self, i: mi.UInt32, j: mi.UInt32) -> mi.Color3f:
-        index = (i * self.width + j % self.width) * 3
-        return mi.Color3f(
-            dr.gather(mi.Float, self.data, index),
-            dr.gather(mi.Float, self.data, index + 1),
-            dr.gather(mi.Float, self.data, index + 2),
-        )
+    def _pixel(self, i: mi.UInt32, j: mi.UInt32, active: mi.Bool) -> mi.Color3f:
+        index = i * self.width + j % self.width
+        rgba = dr.gather(mi.ArrayXf, self.data, index, active, shape=(4, dr.width(index)))
+        return mi.Color3f(rgba[0], rgba[1], rgba[2])
 
-    def eval(self, d: mi.Vector3f) -> mi.Color3f:
-        """Bilinear radiance from world direction d: wraps around in u, clamps at the poles."""
+    def eval(self, d: mi.Vector3f, active: mi.Bool = True) -> mi.Color3f:
+        """Bilinear radiance from world direction d: wraps around in u, clamps at the poles
+        (0 where not `active`, whose lanes read no memory)."""
+        return self.lookup(self._uv(d), active)
+
+    def eval_pdf(self, d: mi.Vector3f, active: mi.Bool) -> tuple[mi.Color3f, mi.Float]:
+        """(radiance, `sample`'s solid-angle density) of world direction d: one lat-long
+        mapping for both."""
+        u, v = self._uv(d)
+        return self.lookup((u, v), active), self._pdf(u, v, d, active)
+
+    def sample(
+        self, u: mi.Point2f, active: mi.Bool
+    ) -> tuple[mi.Vector3f, mi.Float, tuple[mi.Float, mi.Float]]:
+        """(world direction, solid-angle density, lat-long point) of an importance-sampled
+        direction; `lookup` of the point is its radiance, where it is needed."""
+        index, rest = self._pick(u.x, active)
+        i, j = index // self.width, index % self.width
+        uu = (mi.Float(j) + rest) / self.width
+        vv = (mi.Float(i) + u.y) / self.height
+        sin_t, cos_t = dr.sincos(vv * dr.pi)
+        sin_p, cos_p = dr.sincos(uu * dr.two_pi)
+        d = mi.Vector3f(sin_p * sin_t, cos_t, -cos_p * sin_t)
+        pmf = dr.gather(mi.Float, self.pmf, index, active)
+        return d, self._density(pmf, sin_t), (uu, vv)
+
+    def pdf(self, d: mi.Vector3f, active: mi.Bool) -> mi.Float:
+        """Solid-angle density of `sample` producing direction d."""
+        return self._pdf(*self._uv(d), d, active)
+
+    def _uv(self, d: mi.Vector3f) -> tuple[mi.Float, mi.Float]:
+        """Lat-long coordinates in [0, 1)^2 of unit world direction d (theta by atan2 of its
+        polar sine, which stays accurate at the poles where acos(d.y) does not)."""
         u = dr.atan2(d.x, -d.z) * dr.inv_two_pi
-        u -= dr.floor(u)
-        v = dr.safe_acos(d.y) * dr.inv_pi
+        return u - dr.floor(u), dr.atan2(polar_sine(d), d.y) * dr.inv_pi
+
+    def lookup(self, uv: tuple[mi.Float, mi.Float], active: mi.Bool = True) -> mi.Color3f:
+        """Bilinear radiance at lat-long point uv (0 where not `active`)."""
+        u, v = uv
         x = u * self.width - 0.5
         y = dr.clip(v * self.height - 0.5, 0.0, self.height - 1.0)
         x0, y0 = dr.floor(x), dr.floor(y)
@@ -102,32 +134,24 @@ class Environment:
         j0 = mi.UInt32(mi.Int32(x0) + self.width)  # x0 >= -1: shift to stay non-negative
         i0 = mi.UInt32(y0)
         i1 = dr.minimum(i0 + 1, self.height - 1)
-        top = self._pixel(i0, j0) * (1 - fx) + self._pixel(i0, j0 + 1) * fx
-        bottom = self._pixel(i1, j0) * (1 - fx) + self._pixel(i1, j0 + 1) * fx
+        top = self._pixel(i0, j0, active) * (1 - fx) + self._pixel(i0, j0 + 1, active) * fx
+        bottom = self._pixel(i1, j0, active) * (1 - fx) + self._pixel(i1, j0 + 1, active) * fx
         return top * (1 - fy) + bottom * fy
 
-    def sample(self, u: mi.Point2f, active: mi.Bool) -> tuple[mi.Vector3f, mi.Float]:
-        """(world direction, solid-angle density) of an importance-sampled direction."""
-        index, rest = self._pick(u.x, active)
-        i, j = index // self.width, index % self.width
-        uu = (mi.Float(j) + rest) / self.width
-        vv = (mi.Float(i) + u.y) / self.height
-        theta, phi = vv * dr.pi, uu * dr.two_pi
-        sin_t, cos_t = dr.sincos(theta)
-        sin_p, cos_p = dr.sincos(phi)
-        d = mi.Vector3f(sin_p * sin_t, cos_t, -cos_p * sin_t)
-        return d, self.pdf(d, active)
-
-    def pdf(self, d: mi.Vector3f, active: mi.Bool) -> mi.Float:
-        """Solid-angle density of `sample` producing direction d."""
-        u = dr.atan2(d.x, -d.z) * dr.inv_two_pi
-        u -= dr.floor(u)
-        v = dr.safe_acos(d.y) * dr.inv_pi
+    def _pdf(self, u: mi.Float, v: mi.Float, d: mi.Vector3f, active: mi.Bool) -> mi.Float:
         j = dr.minimum(mi.UInt32(u * self.width), self.width - 1)
         i = dr.minimum(mi.UInt32(v * self.height), self.height - 1)
         pmf = dr.gather(mi.Float, self.pmf, i * self.width + j, active)
-        sin_theta = dr.maximum(dr.sqrt(dr.maximum(1 - d.y * d.y, 0.0)), 1e-6)
-        return pmf * (self.width * self.height) / (2 * dr.pi * dr.pi * sin_theta)
+        return self._density(pmf, polar_sine(d))
+
+    def _density(self, pmf: mi.Float, sin_theta: mi.Float) -> mi.Float:
+        """Solid-angle density of a pixel drawn with `pmf`, at polar sine `sin_theta`."""
+        return pmf * (self.width * self.height) / (2 * dr.pi * dr.pi * dr.maximum(sin_theta, 1e-6))
+
+
+def polar_sine(d: mi.Vector3f) -> mi.Float:
+    """sin(theta) of unit direction d, theta its angle to +y."""
+    return dr.sqrt(dr.square(d.x) + dr.square(d.z))
 
 
 def alias_table(pmf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -2,15 +2,19 @@
 kernel, each sample given its camera ray and that ray's first hit.
 
 Where every sample of a pixel starts with the same ray (through the pixel centre, as the
-attribute pass traces it: ao, gi, do, ibl, mb's instants), the first hit is traced once per
-pixel and handed to each of its samples, so only the rays that carry the estimate's information
-are traced per sample. Through a lens (dof) or on a sub-pixel grid (aa) every sample has its own
-ray and traces its own hit. The samplers' streams are the same either way.
+attribute pass traces it: ao, gi, do, ibl, mb's instants), the first hit and all a sample needs
+from it (the kernel's `at_hit`: its shading normal, material, direct light) are evaluated once
+per pixel, so only the rays that carry the estimate's information are traced per sample.
+Through a lens (dof) or on a sub-pixel grid (aa) every sample has its own ray and runs both
+stages.
+
+Each lane loops over a share of its pixel's samples inside one kernel (a symbolic loop) and
+sums them in order: nothing per sample is written to memory, so memory does not grow with spp,
+and a lane reads its pixel's state once, not once per sample. Against launches of one lane per
+sample (4 M a launch) this measured ibl 25 % faster, ao 7 %, gi 3 %, do the same.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import drjit as dr
 import mitsuba as mi
@@ -18,41 +22,12 @@ import numpy as np
 
 from dsgen.camera import Camera
 from dsgen.render.film import ThinLens, pixel_centre_rays, sample_rays
-from dsgen.render.shading import PrimaryHit, primary_hit, shading_normal
+from dsgen.render.shading import Radiance, primary_hit
 
-MAX_LANES = 1 << 22
-"""Samples per kernel launch: bounds memory at large spp."""
-
-Radiance = Callable[[mi.Ray3f, PrimaryHit, mi.Sampler], mi.Color3f]
-"""(camera rays, their first hits, sampler) -> radiance along each ray, one lane per sample."""
-
-
-class PixelHits:
-    """The first hit of every pixel-centre ray, evaluated once, handed out to sample lanes."""
-
-    def __init__(self, scene: mi.Scene, camera: Camera):
-        self.ray = pixel_centre_rays(camera)
-        si = scene.ray_intersect(self.ray, mi.RayFlags.All, True)  # coherent camera rays
-        self.fields = (si.p, si.n, si.sh_frame.n, si.uv, si.t, si.shape)
-        dr.eval(self.ray, *self.fields)
-
-    def lanes(self, pixel: mi.UInt32) -> tuple[mi.Ray3f, PrimaryHit]:
-        """Rays and first hits of lanes whose pixel is `pixel`: gathers, no tracing."""
-        o = dr.gather(mi.Point3f, self.ray.o, pixel)
-        d = dr.gather(mi.Vector3f, self.ray.d, pixel)
-        ray = mi.Ray3f(o, d)
-        p, n, ns, uv, t, shape = self.fields
-        si = dr.zeros(mi.SurfaceInteraction3f, dr.width(pixel))
-        si.p = dr.gather(mi.Point3f, p, pixel)
-        si.n = dr.gather(mi.Normal3f, n, pixel)
-        si.sh_frame = mi.Frame3f(dr.gather(mi.Normal3f, ns, pixel))
-        si.uv = dr.gather(mi.Point2f, uv, pixel)
-        si.t = dr.gather(mi.Float, t, pixel)
-        si.shape = dr.gather(mi.ShapePtr, shape, pixel)
-        si.time = ray.time
-        si.wavelengths = ray.wavelengths
-        si.wi = si.sh_frame.to_local(-d)
-        return ray, (si, si.is_valid(), shading_normal(si, -d))
+LANES = 1 << 20
+"""Lanes per launch, about: each pixel's samples are split over LANES / pixels lanes (at most
+spp), so that small images keep every thread busy and large ones balance sky against geometry.
+Chosen by measurement (courtyard, 256 x 256: 2^20 beat 2^16, 2^18 and 2^22 on ao, do, gi)."""
 
 
 def estimate(
@@ -66,31 +41,43 @@ def estimate(
 ) -> np.ndarray:
     """(H, W, 3) float32 mean of `spp` samples of `radiance` per pixel.
 
-    Deterministic for a seed: samples are summed per pixel in a fixed order (block sums), never
-    with atomics whose order would depend on threads.
+    Deterministic for a seed: every lane draws from its own random stream and sums its samples
+    in order, and a pixel's lanes are summed in a fixed order (block sums), never with atomics
+    whose order would depend on threads.
     """
     if subpixel not in ("centre", "grid"):
         raise ValueError(f"unknown subpixel layout {subpixel!r}; known: centre, grid")
     if subpixel == "grid" and round(spp**0.5) ** 2 != spp:
         raise ValueError(f"a subpixel grid needs a square spp, got {spp}")
     pixels = camera.width * camera.height
-    shared = PixelHits(scene, camera) if lens is None and subpixel == "centre" else None
-    per_pass = spp if subpixel == "grid" else max(1, min(spp, MAX_LANES // pixels))
-    total = np.zeros((pixels, 3), np.float64)
+    split = max(1, min(spp, -(-LANES // pixels)))
+    lane = dr.arange(mi.UInt32, pixels * split)
+    pixel, part = lane // split, lane % split
+    shared = lens is None and subpixel == "centre"
+    if shared:
+        ray = pixel_centre_rays(camera)
+        state = radiance.at_hit(ray, primary_hit(scene, ray))
+        dr.eval(state)
+        if split > 1:
+            state = dr.gather(type(state), state, pixel)
     sampler = mi.load_dict({"type": "independent"})
-    done, call = 0, 0
-    while done < spp:
-        n = min(per_pass, spp - done)
-        sampler.seed(seed + call, pixels * n)
-        lane = dr.arange(mi.UInt32, pixels * n)
-        if shared is not None:
-            rays, first = shared.lanes(lane // n)
+    sampler.seed(seed, pixels * split)
+
+    def body(total, i, sampler):
+        if shared:
+            value = radiance.sample(state, sampler)
         else:
-            rays = sample_rays(camera, lane // n, lane % n + done, spp, sampler, lens, subpixel)
-            first = primary_hit(scene, rays)
-        value = radiance(rays, first, sampler)
-        dr.eval(value)  # one kernel for all three channels, not one per channel
-        value = dr.block_sum(value, n)
-        total += np.stack([np.array(value.x), np.array(value.y), np.array(value.z)], axis=1)
-        done, call = done + n, call + 1
-    return (total / spp).reshape(camera.height, camera.width, 3).astype(np.float32)
+            k = i * split + part
+            rays = sample_rays(camera, pixel, k, spp, sampler, lens, subpixel)
+            value = radiance(rays, primary_hit(scene, rays), sampler)
+        return total + value, i + 1, sampler
+
+    total, _, _ = dr.while_loop(
+        state=(dr.zeros(mi.Color3f, pixels * split), mi.UInt32(0), sampler),
+        cond=lambda total, i, sampler: i * split + part < spp,
+        body=body,
+    )
+    dr.eval(total)  # one kernel for all three channels, not one per channel
+    total = dr.block_sum(total, split)
+    image = np.stack([np.array(total.x), np.array(total.y), np.array(total.z)], axis=1)
+    return (image / spp).reshape(camera.height, camera.width, 3).astype(np.float32)

@@ -30,22 +30,46 @@ MaterialAt = Callable[[mi.SurfaceInteraction3f, mi.Bool], SurfaceMaterial]
 
 
 class TexturePool:
-    """The texture pool as one (T, S, S, 3) device texture, bilinear and repeating in u and v."""
+    """The texture pool as one flat device array of T square S x S RGB layers, looked up
+    bilinearly and repeating in u and v within a layer (4 texels: a 3D texture at a layer's
+    centre reads 8, half of them with weight 0)."""
 
     def __init__(self, pool: np.ndarray):
         self.count = len(pool)
         data = pool if len(pool) else np.ones((1, 1, 1, 3), np.float32)
-        self.texture = mi.Texture3f(
-            mi.TensorXf(np.ascontiguousarray(data, np.float32)),
-            use_accel=False,
-            filter_mode=dr.FilterMode.Linear,
-            wrap_mode=dr.WrapMode.Repeat,
-        )
+        self.size = data.shape[1]
+        if data.shape[2] != self.size:
+            raise ValueError(f"pool textures must be square, got {data.shape[1:3]}")
+        self.data = mi.Float(np.ascontiguousarray(data, np.float32).ravel())
 
     def eval(self, layer: mi.Float, uv: mi.Point2f, active: mi.Bool) -> mi.Color3f:
-        # z at a layer's centre weights that layer alone, so layers never blend.
-        z = (layer + 0.5) / max(self.count, 1)
-        return mi.Color3f(self.texture.eval(mi.Point3f(uv.x, uv.y, z), active))
+        """Bilinear colour of layer `layer` at uv (texel centres at (k + 0.5) / S, as Dr.Jit's
+        textures place them); uv.x runs along a row, uv.y down the rows."""
+        s = self.size
+        x, y = uv.x * s - 0.5, uv.y * s - 0.5
+        x0, y0 = dr.floor(x), dr.floor(y)
+        fx, fy = x - x0, y - y0
+        j0, i0 = wrap(x0, s), wrap(y0, s)
+        j1, i1 = dr.select(j0 + 1 == s, 0, j0 + 1), dr.select(i0 + 1 == s, 0, i0 + 1)
+        base = mi.UInt32(layer) * (s * s)
+
+        def texel(i, j):
+            k = (base + i * s + j) * 3
+            return mi.Color3f(
+                dr.gather(mi.Float, self.data, k, active),
+                dr.gather(mi.Float, self.data, k + 1, active),
+                dr.gather(mi.Float, self.data, k + 2, active),
+            )
+
+        top = texel(i0, j0) * (1 - fx) + texel(i0, j1) * fx
+        bottom = texel(i1, j0) * (1 - fx) + texel(i1, j1) * fx
+        return top * (1 - fy) + bottom * fy
+
+
+def wrap(x: mi.Float, size: int) -> mi.UInt32:
+    """Integer texel coordinate x (any sign) repeated into [0, size)."""
+    k = mi.Int32(x) % size
+    return mi.UInt32(dr.select(k < 0, k + size, k))
 
 
 def box_uv(p: mi.Point3f, n: mi.Normal3f, origin: mi.Point3f, tile: mi.Float) -> mi.Point2f:

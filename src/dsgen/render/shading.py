@@ -7,6 +7,8 @@ L = f I max(0, N . wi) / d^2 V. Ldiff keeps the diffuse term only.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import drjit as dr
 import mitsuba as mi
@@ -56,6 +58,26 @@ def primary_hit(scene: mi.Scene, ray: mi.Ray3f) -> PrimaryHit:
     return si, si.is_valid(), shading_normal(si, -ray.d)
 
 
+@dataclass(frozen=True)
+class Radiance:
+    """A reference's radiance kernel in two stages: `at_hit` turns camera rays and their first
+    hits into what a sample needs there (a tuple or dataclass of drjit arrays), `sample` turns
+    that and the sampler into one sample's radiance. Where all samples of a pixel share its
+    camera ray, `estimate` runs `at_hit` once per pixel and gathers its result for each sample."""
+
+    at_hit: Callable[[mi.Ray3f, PrimaryHit], Any]
+    sample: Callable[[Any, mi.Sampler], mi.Color3f]
+
+    def __call__(self, ray: mi.Ray3f, first: PrimaryHit, sampler: mi.Sampler) -> mi.Color3f:
+        """Both stages on the same lanes: samples with camera rays of their own."""
+        return self.sample(self.at_hit(ray, first), sampler)
+
+
+def first_hit(ray: mi.Ray3f, first: PrimaryHit) -> PrimaryHit:
+    """The `at_hit` of kernels whose samples need the first hit alone."""
+    return first
+
+
 def mis_weight(pdf_own: mi.Float, pdf_other: mi.Float) -> mi.Float:
     """The power heuristic (beta 2) of a sample drawn with density `pdf_own` against a second
     strategy of density `pdf_other`."""
@@ -72,6 +94,28 @@ def phong(
     return diffuse + mat.rspec * (mat.rgloss + 2) * (0.5 * dr.inv_pi) * lobe, diffuse
 
 
+def incident_light(
+    scene: mi.Scene,
+    si: mi.SurfaceInteraction3f,
+    n: mi.Vector3f,
+    light_pos: mi.Point3f,
+    intensity: mi.Color3f,
+    active: mi.Bool,
+    coherent: bool = True,
+) -> tuple[mi.Vector3f, mi.Color3f, mi.Bool]:
+    """(unit direction to the point light, I cos / d^2, lit) at hits `si` with normal n: lit
+    where the light is above the surface and its shadow ray is unblocked."""
+    to_light = light_pos - si.p
+    dist2 = dr.squared_norm(to_light)
+    wi = to_light * dr.rsqrt(dist2)
+    cos = dr.dot(n, wi)
+    lit = active & (cos > 0)
+    # Shadow rays from camera hits towards one point are coherent; Embree's coherent mode is
+    # ~5x faster on them (not on rays from scattered bounce points).
+    lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), coherent, lit)
+    return wi, cos / dist2 * intensity, lit
+
+
 def direct_light(
     scene: mi.Scene,
     si: mi.SurfaceInteraction3f,
@@ -83,15 +127,8 @@ def direct_light(
     active: mi.Bool,
 ) -> tuple[mi.Color3f, mi.Color3f]:
     """(L, Ldiff) at hits `si` with camera-facing normal n, seen from direction wo."""
-    to_light = light_pos - si.p
-    dist2 = dr.squared_norm(to_light)
-    wi = to_light * dr.rsqrt(dist2)
-    cos = dr.dot(n, wi)
-    lit = active & (cos > 0)
-    # Shadow rays towards one point are coherent too; Embree's coherent mode is ~5x faster.
-    lit &= ~scene.ray_test(si.spawn_ray_to(light_pos), True, lit)
+    wi, scale, lit = incident_light(scene, si, n, light_pos, intensity, active)
     f, fd = phong(mat, n, wi, wo)
-    scale = cos / dist2 * intensity
     return dr.select(lit, f * scale, 0.0), dr.select(lit, fd * scale, 0.0)
 
 
@@ -106,21 +143,24 @@ def direct_radiance(
     position: mi.Point3f,
     intensity: mi.Color3f,
     extra: Extra | None = None,
-):
+) -> Radiance:
     """Radiance kernel for `estimate`: direct light L at the first hit, plus what `extra` adds
-    there (an effect's own term); 0 where rays miss. `dsgen_direct` runs it on any Mitsuba
-    scene."""
+    there (an effect's own term); 0 where rays miss. L needs no sample, so shared hits compute
+    it once per pixel. `dsgen_direct` runs it on any Mitsuba scene."""
 
-    def radiance(ray: mi.Ray3f, first: PrimaryHit, sampler: mi.Sampler) -> mi.Color3f:
+    def at_hit(ray: mi.Ray3f, first: PrimaryHit):
         si, hit, n = first
-        wo = -ray.d
         mat = material_at(si, hit)
-        L, _ = direct_light(scene, si, n, wo, mat, position, intensity, hit)
-        if extra is not None:
-            L += extra(si, n, mat, sampler, hit)
-        return dr.select(hit, L, 0.0)
+        L, _ = direct_light(scene, si, n, -ray.d, mat, position, intensity, hit)
+        return si, hit, n, mat, dr.select(hit, L, 0.0)
 
-    return radiance
+    def sample(state, sampler: mi.Sampler) -> mi.Color3f:
+        si, hit, n, mat, L = state
+        if extra is None:
+            return L
+        return L + dr.select(hit, extra(si, n, mat, sampler, hit), 0.0)
+
+    return Radiance(at_hit, sample)
 
 
 def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra | None = None):
@@ -142,14 +182,28 @@ def diffuse_share(mat: SurfaceMaterial) -> mi.Float:
 def phong_sample(
     mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, u: mi.Float, u2: mi.Point2f
 ):
-    """A direction wi from the lobe mixture: cosine around n, or cos^n around the mirror of wo."""
-    lobe = mi.Frame3f(reflect(wo, n))
-    cos_a = dr.power(u2.x, 1.0 / (mat.rgloss + 1))
+    """A direction wi from the lobe mixture: cosine around n (cos a = sqrt(1 - u2.x)), or
+    cos^n around the mirror of wo (cos a = u2.x^(1 / (n + 1))); one frame and one sincos for
+    whichever lobe `u` picks."""
+    diffuse = u < diffuse_share(mat)
+    cos_a = dr.select(diffuse, dr.safe_sqrt(1 - u2.x), dr.power(u2.x, 1.0 / (mat.rgloss + 1)))
     sin_a = dr.safe_sqrt(1 - cos_a * cos_a)
     s, c = dr.sincos(dr.two_pi * u2.y)
-    specular = lobe.to_world(mi.Vector3f(sin_a * c, sin_a * s, cos_a))
-    diffuse = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(u2))
-    return dr.select(u < diffuse_share(mat), diffuse, specular)
+    axis = mi.Frame3f(dr.select(diffuse, n, reflect(wo, n)))
+    return axis.to_world(mi.Vector3f(sin_a * c, sin_a * s, cos_a))
+
+
+def phong_eval_pdf(
+    mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f
+) -> tuple[mi.Color3f, mi.Float]:
+    """(full BRDF value, `phong_sample`'s density) of light direction wi, sharing the lobe's one
+    power (r . wo with r the mirror of wi equals wi . the mirror of wo)."""
+    lobe = dr.power(dr.maximum(dr.dot(reflect(wo, n), wi), 0.0), mat.rgloss) * (0.5 * dr.inv_pi)
+    cos = dr.dot(n, wi)
+    pd = diffuse_share(mat)
+    f = mat.rdiff * dr.inv_pi + mat.rspec * (mat.rgloss + 2) * lobe
+    pdf = dr.select(cos > 0, pd * cos * dr.inv_pi + (1 - pd) * (mat.rgloss + 1) * lobe, 0.0)
+    return f, pdf
 
 
 def phong_pdf(mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f) -> mi.Float:

@@ -19,6 +19,7 @@ import drjit as dr
 import mitsuba as mi
 
 from dsgen.render.integrators.base import ReferenceIntegrator
+from dsgen.render.shading import Radiance, first_hit
 
 WEIGHTINGS = ("cosine", "uniform")
 """The plugin's `weighting` values (validated here: the renderer knows no effect)."""
@@ -45,16 +46,16 @@ def occlusion(
     return dr.select(scene.ray_test(ray, active), 0.0, 1.0)
 
 
-def ao_radiance(scene: mi.Scene, radius: float, cosine: bool):
+def ao_radiance(scene: mi.Scene, radius: float, cosine: bool) -> Radiance:
     """Radiance kernel for `estimate`: per sample, 1 if one occlusion ray from the first hit
     escapes `radius` (1 where the camera ray misses), else 0."""
 
-    def radiance(ray, first, sampler):
+    def sample(first, sampler):
         si, hit, n = first
         visible = occlusion(scene, si, n, sampler, radius, cosine, hit)
         return mi.Color3f(dr.select(hit, visible, 1.0))
 
-    return radiance
+    return Radiance(first_hit, sample)
 
 
 class AOIntegrator(ReferenceIntegrator):

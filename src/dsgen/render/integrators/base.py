@@ -10,7 +10,7 @@ from dsgen.render.shading import primary_hit
 
 class ReferenceIntegrator(mi.SamplingIntegrator):
     """A SamplingIntegrator whose `sample` is the radiance of the subclass's `kernel(scene) ->
-    Radiance`."""
+    Radiance`, both stages on each sample's own ray."""
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         ray = mi.Ray3f(ray)

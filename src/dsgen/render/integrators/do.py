@@ -21,37 +21,44 @@ import mitsuba as mi
 from dsgen.render import jit
 from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
-from dsgen.render.shading import mis_weight
+from dsgen.render.shading import Radiance, first_hit, mis_weight
 
 
-def do_radiance(scene: mi.Scene, env: Environment, radius: float):
+def do_radiance(scene: mi.Scene, env: Environment, radius: float) -> Radiance:
     """Radiance kernel for `estimate`: the two-strategy estimator above."""
 
-    def radiance(ray, first, sampler):
+    def sample(first, sampler):
         si, hit, n = first
 
-        def seen(d, pdf_own, pdf_other, active):
-            """Le(d) cos / pi / pdf_own, power-heuristic weighted, if d escapes `radius`."""
-            cos = dr.dot(n, d)
-            active &= cos > 0
+        def escapes(d, active):
+            """Whether the ray leaving along d gets past `radius` (above the surface only)."""
             ray_d = si.spawn_ray(d)
             ray_d.maxt = jit.scalar(radius)
-            free = active & ~scene.ray_test(ray_d, active)
+            active &= dr.dot(n, d) > 0
+            return active & ~scene.ray_test(ray_d, active)
+
+        def seen(d, le, pdf_own, pdf_other, free):
+            """Le cos / pi / pdf_own, power-heuristic weighted, where the ray escaped."""
             w = mis_weight(pdf_own, pdf_other)
-            return dr.select(free, env.eval(d) * cos * dr.inv_pi * w / pdf_own, 0.0)
+            return dr.select(free, le * dr.dot(n, d) * dr.inv_pi * w / pdf_own, 0.0)
 
         # Two strategies, combined: cosine-distributed rays (AO's) and rays towards bright
-        # parts of the map, so that a small sun does not turn into fireflies.
+        # parts of the map, so that a small sun does not turn into fireflies. The map is read
+        # only along rays that escape.
         local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d(hit))
         d_cos = mi.Frame3f(n).to_world(local)
+        free_cos = escapes(d_cos, hit)
         pdf_cos = dr.maximum(dr.dot(n, d_cos), 0.0) * dr.inv_pi
-        d_env, pdf_env = env.sample(sampler.next_2d(hit), hit)
-        pdf_env_cos = dr.maximum(dr.dot(n, d_env), 0.0) * dr.inv_pi
-        return seen(d_cos, pdf_cos, env.pdf(d_cos, hit), hit) + seen(
-            d_env, pdf_env, pdf_env_cos, hit & (pdf_env > 0)
+        le_cos, pdf_env_of_cos = env.eval_pdf(d_cos, free_cos)
+        d_env, pdf_env, uv_env = env.sample(sampler.next_2d(hit), hit)
+        free_env = escapes(d_env, hit & (pdf_env > 0))
+        pdf_cos_of_env = dr.maximum(dr.dot(n, d_env), 0.0) * dr.inv_pi
+        le_env = env.lookup(uv_env, free_env)
+        return seen(d_cos, le_cos, pdf_cos, pdf_env_of_cos, free_cos) + seen(
+            d_env, le_env, pdf_env, pdf_cos_of_env, free_env
         )
 
-    return radiance
+    return Radiance(first_hit, sample)
 
 
 class DOIntegrator(ReferenceIntegrator):

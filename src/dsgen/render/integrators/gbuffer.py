@@ -16,7 +16,6 @@ reflectance as Rdiff), L and Ldiff are lit by its point emitter, and the camera 
 
 from __future__ import annotations
 
-import drjit as dr
 import mitsuba as mi
 import numpy as np
 
@@ -57,9 +56,7 @@ class GBufferIntegrator(mi.SamplingIntegrator):
             position, intensity = mi.Point3f(0.0), mi.Color3f(0.0)
         ray = pixel_centre_rays(camera)
         _, out = gbuffer(scene, ray, scene_materials(scene), position, intensity)
-        dr.eval(*out.values())
-        hw = (camera.height, camera.width)
-        arrays = camera_space({k: to_numpy(v, hw) for k, v in out.items()}, camera)
+        arrays = to_numpy(camera_space(out, camera), (camera.height, camera.width))
         return mi.TensorXf(np.concatenate([arrays[n] for n in self.buffers], -1))
 
     def sample(self, scene, sampler, ray, medium=None, active=True):

@@ -19,7 +19,7 @@ from dsgen.render import jit
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
 from dsgen.render.materials import MaterialAt
 from dsgen.render.mitsuba_scene import scene_light, scene_materials
-from dsgen.render.shading import direct_light, shading_normal
+from dsgen.render.shading import Radiance, first_hit, incident_light, phong, shading_normal
 
 
 def gi_radiance(
@@ -28,10 +28,10 @@ def gi_radiance(
     position: mi.Point3f,
     intensity: mi.Color3f,
     radius: float,
-):
+) -> Radiance:
     """Radiance kernel for `estimate`: the one-bounce estimator above."""
 
-    def radiance(ray, first, sampler):
+    def sample(first, sampler):
         si, hit, n = first
         d = mi.Frame3f(n).to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d()))
         bounce = si.spawn_ray(d)
@@ -39,11 +39,11 @@ def gi_radiance(
         sy = scene.ray_intersect(bounce, hit)
         found = hit & sy.is_valid()
         ny = shading_normal(sy, -d)
-        mat = material_at(sy, found)
-        _, Ldiff = direct_light(scene, sy, ny, -d, mat, position, intensity, found)
-        return dr.select(found, Ldiff, 0.0)
+        wi, scale, lit = incident_light(scene, sy, ny, position, intensity, found, False)
+        _, fd = phong(material_at(sy, lit), ny, wi, -d)  # looked up where lit only
+        return dr.select(lit, fd * scale, 0.0)
 
-    return radiance
+    return Radiance(first_hit, sample)
 
 
 class GIIntegrator(ReferenceIntegrator):

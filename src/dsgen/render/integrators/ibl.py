@@ -21,32 +21,39 @@ from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator
 from dsgen.render.materials import MaterialAt
 from dsgen.render.mitsuba_scene import scene_materials
-from dsgen.render.shading import mis_weight, phong, phong_pdf, phong_sample
+from dsgen.render.shading import Radiance, mis_weight, phong_eval_pdf, phong_sample
 
 
-def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment):
-    """Radiance kernel for `estimate`: MIS estimate of the unshadowed Phong IBL."""
+def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment) -> Radiance:
+    """Radiance kernel for `estimate`: MIS estimate of the unshadowed Phong IBL. The material,
+    normal and view direction are the pixel's (`at_hit`); a sample only draws and looks up."""
 
-    def radiance(ray, first, sampler):
+    def at_hit(ray, first):
         si, hit, n = first
-        wo = -ray.d
-        mat = material_at(si, hit)
+        return hit, n, -ray.d, material_at(si, hit)
 
-        def weighted(wi, pdf_own, pdf_other):
-            cos = dr.dot(n, wi)
-            f, _ = phong(mat, n, wi, wo)
+    def sample(point, sampler):
+        hit, n, wo, mat = point
+
+        def weighted(wi, le, pdf_own, pdf_other, f, ok):
             w = mis_weight(pdf_own, pdf_other)
-            ok = hit & (cos > 0) & (pdf_own > 0)
-            return dr.select(ok, env.eval(wi) * f * cos * w / pdf_own, 0.0)
+            return dr.select(ok, le * f * dr.dot(n, wi) * w / pdf_own, 0.0)
 
-        wi_e, pdf_e = env.sample(sampler.next_2d(hit), hit)
-        from_env = weighted(wi_e, pdf_e, phong_pdf(mat, n, wo, wi_e))
+        def above(wi, pdf_own):
+            return hit & (dr.dot(n, wi) > 0) & (pdf_own > 0)
+
+        # The map is read only for directions above the surface.
+        wi_e, pdf_e, uv_e = env.sample(sampler.next_2d(hit), hit)
+        f_e, pdf_be = phong_eval_pdf(mat, n, wo, wi_e)
+        ok_e = above(wi_e, pdf_e)
         wi_b = phong_sample(mat, n, wo, sampler.next_1d(hit), sampler.next_2d(hit))
-        pdf_b = phong_pdf(mat, n, wo, wi_b)
-        from_bsdf = weighted(wi_b, pdf_b, env.pdf(wi_b, hit))
-        return from_env + from_bsdf
+        f_b, pdf_b = phong_eval_pdf(mat, n, wo, wi_b)
+        ok_b = above(wi_b, pdf_b)
+        le_b, pdf_eb = env.eval_pdf(wi_b, ok_b)
+        from_env = weighted(wi_e, env.lookup(uv_e, ok_e), pdf_e, pdf_be, f_e, ok_e)
+        return from_env + weighted(wi_b, le_b, pdf_b, pdf_eb, f_b, ok_b)
 
-    return radiance
+    return Radiance(at_hit, sample)
 
 
 class IBLIntegrator(ReferenceIntegrator):
