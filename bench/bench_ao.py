@@ -1,8 +1,10 @@
 """AO benchmarks, measured side by side in one process (run by `make bench`).
 
-1. The AO reference (dsgen_ao through film.estimate) vs. raw Mitsuba ray casting of the same rays
-   (ray_intersect of the pixel rays + ray_test of cosine occlusion rays), and vs. dsgen_ao through
-   Mitsuba's own `mi.render` film.
+1. The AO reference (dsgen_ao through `estimate`: one primary ray per pixel, one occlusion ray
+   per sample) vs. raw Mitsuba casting of a primary and an occlusion ray per sample (what the
+   reference traced before its samples shared the pixel's hit), and vs. dsgen_ao through
+   Mitsuba's own `mi.render` film (a primary ray per sample too). `bench_rays.py` compares it
+   with casting only its own rays.
 2. The attribute pass vs. Mitsuba's built-in `aov` integrator (position, normals, uv) at 1 spp.
 3. `dsgen render --effect ao` views/s at 256 and 512 px, 64 spp, and the pipeline overhead:
    end-to-end wall time over the time spent in the render-side calls.
@@ -102,16 +104,16 @@ def main() -> None:
     t_mi = best_of(
         lambda: np.array(mi.render(rs.mi_scene, sensor=sensor, integrator=integrator, spp=spp))
     )
-    rays = 2 * n
+    per_sample = 2 * n
 
-    def line(label: str, t: float) -> str:
-        return f"{label:<35}{t * 1e3:8.1f} ms  {rays / t / 1e6:6.1f} M rays/s"
+    def line(label: str, t: float, rays: int) -> str:
+        return f"{label:<38}{t * 1e3:8.1f} ms  {rays / t / 1e6:6.1f} M rays/s"
 
-    print(f"\n## 1. AO reference vs raw ray casting ({w}x{h}, {spp} spp, 2 rays per sample)")
-    print(line("dsgen AO reference (film.estimate)", t_ao))
-    print(line("raw ray_intersect + ray_test", t_raw))
-    print(line("dsgen_ao through mi.render", t_mi))
-    print(f"ratio reference / raw              {t_ao / t_raw:8.2f}")
+    print(f"\n## 1. AO reference vs raw ray casting ({w}x{h}, {spp} spp)")
+    print(line("dsgen AO reference (estimate)", t_ao, w * h + n))
+    print(line("raw ray_intersect + ray_test per sample", t_raw, per_sample))
+    print(line("dsgen_ao through mi.render", t_mi, per_sample))
+    print(f"ratio reference / raw                 {t_ao / t_raw:8.2f}")
 
     # ---------------- 2. Attribute pass vs Mitsuba's aov integrator ----------------
     table = MaterialTable(view.materials, rs.origins, TexturePool(pool))

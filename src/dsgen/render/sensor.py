@@ -1,5 +1,5 @@
 """The Mitsuba sensor that shows exactly a dsgen camera's image: for cross-checks and benchmarks
-against Mitsuba's own integrators (dsgen's references use `film.estimate`)."""
+against Mitsuba's own integrators (dsgen's references use `render/estimate.py`)."""
 
 from __future__ import annotations
 
