@@ -54,12 +54,17 @@ def estimate(
     lane = dr.arange(mi.UInt32, pixels * split)
     pixel, part = lane // split, lane % split
     shared = lens is None and subpixel == "centre"
+    sampled = mi.Bool(True)  # lanes that draw samples
     if shared:
         ray = pixel_centre_rays(camera)
-        state = radiance.at_hit(ray, primary_hit(scene, ray))
-        dr.eval(state)
+        first = primary_hit(scene, ray)
+        state = radiance.at_hit(ray, first)
+        if radiance.miss is not None:
+            sampled = first[1]
+        dr.eval(state, sampled)
         if split > 1:
             state = dr.gather(type(state), state, pixel)
+            sampled = dr.gather(mi.Bool, sampled, pixel) if radiance.miss is not None else sampled
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(seed, pixels * split)
 
@@ -74,9 +79,12 @@ def estimate(
 
     total, _, _ = dr.while_loop(
         state=(dr.zeros(mi.Color3f, pixels * split), mi.UInt32(0), sampler),
-        cond=lambda total, i, sampler: i * split + part < spp,
+        cond=lambda total, i, sampler: sampled & (i * split + part < spp),
         body=body,
     )
+    if shared and radiance.miss is not None:  # each lane's share of spp, all of value `miss`
+        share = mi.Float((spp - part + split - 1) // split)
+        total = dr.select(sampled, total, mi.Color3f(radiance.miss) * share)
     dr.eval(total)  # one kernel for all three channels, not one per channel
     total = dr.block_sum(total, split)
     image = np.stack([np.array(total.x), np.array(total.y), np.array(total.z)], axis=1)

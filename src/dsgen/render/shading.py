@@ -63,10 +63,13 @@ class Radiance:
     """A reference's radiance kernel in two stages: `at_hit` turns camera rays and their first
     hits into what a sample needs there (a tuple or dataclass of drjit arrays), `sample` turns
     that and the sampler into one sample's radiance. Where all samples of a pixel share its
-    camera ray, `estimate` runs `at_hit` once per pixel and gathers its result for each sample."""
+    camera ray, `estimate` runs `at_hit` once per pixel and gathers its result for each sample.
+    `miss`, where known, is every sample's radiance where the camera ray hits nothing, so that
+    such pixels are not sampled at all."""
 
     at_hit: Callable[[mi.Ray3f, PrimaryHit], Any]
     sample: Callable[[Any, mi.Sampler], mi.Color3f]
+    miss: float | None = None
 
     def __call__(self, ray: mi.Ray3f, first: PrimaryHit, sampler: mi.Sampler) -> mi.Color3f:
         """Both stages on the same lanes: samples with camera rays of their own."""
@@ -160,7 +163,7 @@ def direct_radiance(
             return L
         return L + dr.select(hit, extra(si, n, mat, sampler, hit), 0.0)
 
-    return Radiance(at_hit, sample)
+    return Radiance(at_hit, sample, miss=0.0)
 
 
 def shade(rs: RenderScene, table: MaterialTable, light: PointLight, extra: Extra | None = None):

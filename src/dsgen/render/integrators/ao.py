@@ -55,7 +55,7 @@ def ao_radiance(scene: mi.Scene, radius: float, cosine: bool) -> Radiance:
         visible = occlusion(scene, si, n, sampler, radius, cosine, hit)
         return mi.Color3f(dr.select(hit, visible, 1.0))
 
-    return Radiance(first_hit, sample)
+    return Radiance(first_hit, sample, miss=1.0)
 
 
 class AOIntegrator(ReferenceIntegrator):

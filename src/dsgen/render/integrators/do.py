@@ -58,7 +58,7 @@ def do_radiance(scene: mi.Scene, env: Environment, radius: float) -> Radiance:
             d_env, le_env, pdf_env, pdf_cos_of_env, free_env
         )
 
-    return Radiance(first_hit, sample)
+    return Radiance(first_hit, sample, miss=0.0)
 
 
 class DOIntegrator(ReferenceIntegrator):

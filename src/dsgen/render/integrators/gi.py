@@ -43,7 +43,7 @@ def gi_radiance(
         _, fd = phong(material_at(sy, lit), ny, wi, -d)  # looked up where lit only
         return dr.select(lit, fd * scale, 0.0)
 
-    return Radiance(first_hit, sample)
+    return Radiance(first_hit, sample, miss=0.0)
 
 
 class GIIntegrator(ReferenceIntegrator):

@@ -53,7 +53,7 @@ def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment) -> 
         from_env = weighted(wi_e, env.lookup(uv_e, ok_e), pdf_e, pdf_be, f_e, ok_e)
         return from_env + weighted(wi_b, le_b, pdf_b, pdf_eb, f_b, ok_b)
 
-    return Radiance(at_hit, sample)
+    return Radiance(at_hit, sample, miss=0.0)
 
 
 class IBLIntegrator(ReferenceIntegrator):
