@@ -76,9 +76,26 @@ class Radiance:
         return self.sample(self.at_hit(ray, first), sampler)
 
 
-def first_hit(ray: mi.Ray3f, first: PrimaryHit) -> PrimaryHit:
-    """The `at_hit` of kernels whose samples need the first hit alone."""
-    return first
+@dataclass
+class Departure:
+    """Where sample rays leave a first hit: its position and geometric normal, all that
+    `spawn_ray` reads. A pixel holds these 6 floats where a SurfaceInteraction3f holds ~40."""
+
+    p: mi.Point3f
+    n: mi.Normal3f
+
+    def spawn_ray(self, d: mi.Vector3f) -> mi.Ray3f:
+        """The ray leaving along d, offset along the geometric normal as Mitsuba offsets it."""
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        si.p, si.n = self.p, self.n
+        return si.spawn_ray(d)
+
+
+def first_hit(ray: mi.Ray3f, first: PrimaryHit) -> tuple[Departure, mi.Bool, mi.Vector3f]:
+    """The `at_hit` of kernels whose samples only leave the first hit: (where rays leave it,
+    whether there is one, its camera-facing shading normal)."""
+    si, hit, n = first
+    return Departure(si.p, si.n), hit, n
 
 
 def mis_weight(pdf_own: mi.Float, pdf_other: mi.Float) -> mi.Float:
