@@ -154,7 +154,9 @@ def test_killed_render_reruns_to_the_same_bytes(recipe, slow_sequential, tmp_pat
     subprocess.run(["pkill", "-9", "-g", str(driver.pid)], capture_output=True)
     present = len(list(out.rglob("*.tar")))
     assert present < SLOW["views"], present  # interrupted for real
-    subprocess.run(cmd, check=True, capture_output=True)
+    debug = {**os.environ, "DSGEN_DEBUG": "1"}  # a failure shows its traceback
+    rerun = subprocess.run(cmd, capture_output=True, text=True, env=debug)
+    assert rerun.returncode == 0, rerun.stderr
     assert shard_bytes(out) == shard_bytes(slow_sequential)
     leftover = sorted(p.name for p in out.rglob("*.tmp"))
     assert not leftover, leftover

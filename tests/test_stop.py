@@ -133,6 +133,24 @@ def test_cut_temporaries_are_truncated_to_their_good_samples(want, tmp_path):
         assert (out / SHARD).read_bytes() == data and not tmp.exists()
 
 
+def test_a_worker_process_resumes_a_temporary_of_a_scene_it_has_not_loaded(want, tmp_path):
+    """With --workers, the process that picks up the shard has rendered nothing yet: checking
+    the temporary's samples against this render (their recipe among it) must load the scene
+    first, not fail on it (the KeyError a killed render's rerun met now and then)."""
+    data = (want / SHARD).read_bytes()
+    out = tmp_path / "out"
+    begun(want, out)
+    tmp = stale_name(out / SHARD)
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    tmp.write_bytes(data[: len(data) // 2])
+    good = sum(len(m) == 3 for _, m in salvage(tmp))
+    assert good > 0
+    again = run(*RENDER, "--workers", "2", "--out", out)
+    assert again.returncode == 0, again.stderr
+    assert f"rendered {6 - good} views" in again.stdout, again.stdout
+    assert (out / SHARD).read_bytes() == data and not tmp.exists()
+
+
 def test_a_temporary_of_another_render_is_discarded_with_a_message(want, tmp_path):
     other = tmp_path / "other"
     assert run(*RENDER, "--seed", "5", "--out", other).returncode == 0

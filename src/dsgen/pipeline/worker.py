@@ -82,8 +82,10 @@ class TaskRenderer:
         return self._loaded[1], self._loaded[2]
 
     def recipe_json(self, name: str) -> dict:
-        """The sample json's `recipe` of a scene (its file hashed once)."""
+        """The sample json's `recipe` of a scene (its file hashed once). A worker process may
+        ask before it rendered the scene (checking a temporary to resume): load it then."""
         if name not in self._recipe_json:
+            self.load_scenes({name})
             recipe = self.job.recipes[name]
             scene = self._scenes[name]
             self._recipe_json[name] = recipes.provenance(recipe.name, recipe.path, scene)
