@@ -1,7 +1,8 @@
 """The shared-hit estimator (`render/estimate.py`: each pixel's first hit evaluated once, its
 samples looped over in one lane) against the per-sample estimator it replaced (one lane per
-sample, each tracing its own camera ray): the same mean and the same variance per sample, for
-ao, do, gi and ibl on a view of every built-in scene."""
+sample, each tracing its own camera ray), for ao, do, gi and ibl on a view of every built-in
+scene: the same values where each lane draws one sample, the same mean and distribution where
+lanes loop over several."""
 
 from __future__ import annotations
 
@@ -81,28 +82,53 @@ def ks_distance(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.abs(cdf_x - cdf_y).max())
 
 
-@pytest.mark.parametrize("effect", ["ao", "do", "gi", "ibl"])
-def test_shared_hits_keep_the_mean_and_the_variance_of_per_sample_rays(mi, views, effect):
-    """Per scene, two independent estimates of each kind. The two kinds' image means agree
-    within Monte Carlo error (|z| < 5). The differences within each pair (whose spread is the
-    variance of one estimate) have the same distribution, by a two-sample Kolmogorov-Smirnov
-    test at level 1e-4 over all pixels: a distribution-free check, where a ratio of variances
-    would swing with do's rare sun samples."""
-    from dsgen.render.estimate import estimate
+EFFECTS = ["ao", "do", "gi", "ibl"]
 
+
+@pytest.mark.parametrize("effect", EFFECTS)
+def test_with_one_sample_a_lane_shared_hits_give_the_per_sample_values(mi, views, effect):
+    """A small image spreads each pixel's samples over as many lanes (one sample a lane): then
+    the shared first hit changes nothing but the work, and the estimate equals the per-sample
+    one sample for sample, to float32 rounding of the sums (Monte Carlo noise here is ~1e-2),
+    on every built-in scene."""
+    from dsgen.render.estimate import LANES, estimate
+
+    for rs, view, table in views:
+        assert view.camera.width * view.camera.height * SPP <= LANES
+        radiance = kernel(effect, rs, view, table)
+        shared = estimate(view.camera, rs.mi_scene, radiance, SPP, 7)
+        old = per_sample(mi, view.camera, rs.mi_scene, radiance, SPP, 7)
+        np.testing.assert_allclose(shared, old, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("effect", EFFECTS)
+def test_looped_samples_keep_the_mean_and_the_distribution_of_per_sample_rays(
+    mi, views, effect, monkeypatch
+):
+    """With few lanes, each lane loops over 5 or 6 of its pixel's samples, drawn one after
+    another from its stream. Per scene, two estimates of each kind (pixels reduced to their
+    channel mean, as the channels share rays): the kinds' image means agree within Monte Carlo
+    error (|z| < 5, 56 values), and the differences within each pair (whose spread is the
+    variance of one estimate) have the same distribution by a two-sample Kolmogorov-Smirnov
+    test at level 1e-4: distribution-free, where a ratio of variances would swing with do's
+    rare sun samples."""
+    from dsgen.render import estimate as module
+
+    monkeypatch.setattr(module, "LANES", 1 << 12)
     z, spread_shared, spread_old = [], [], []
     for rs, view, table in views:
         radiance = kernel(effect, rs, view, table)
         cam, scene = view.camera, rs.mi_scene
-        a1, a2 = (estimate(cam, scene, radiance, SPP, s).astype(np.float64) for s in (1, 2))
-        b1, b2 = (per_sample(mi, cam, scene, radiance, SPP, s) for s in (3, 4))
+        assert -(-module.LANES // (cam.width * cam.height)) < SPP  # several samples a lane
+        a1, a2 = (module.estimate(cam, scene, radiance, SPP, s).mean(-1) for s in (1, 2))
+        b1, b2 = (per_sample(mi, cam, scene, radiance, SPP, s).mean(-1) for s in (3, 4))
         va, vb = (a1 - a2) ** 2 / 2, (b1 - b2) ** 2 / 2  # variance of one estimate, per pixel
         se = np.sqrt((va.sum() + vb.sum()) / 2) / va.size
         diff = ((a1 + a2) / 2).mean() - ((b1 + b2) / 2).mean()
         assert se > 0 or diff == 0, (view, effect)
         z.append(diff / se if se > 0 else 0.0)
-        spread_shared.append(np.abs(a1 - a2).sum(axis=-1).ravel())  # one value per pixel:
-        spread_old.append(np.abs(b1 - b2).sum(axis=-1).ravel())  # its channels share rays
+        spread_shared.append(np.abs(a1 - a2).ravel())
+        spread_old.append(np.abs(b1 - b2).ravel())
     assert max(abs(v) for v in z) < 5, z
     x, y = np.concatenate(spread_shared), np.concatenate(spread_old)
     critical = np.sqrt(-np.log(1e-4 / 2) / 2) * np.sqrt(2 / len(x))
