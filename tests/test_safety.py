@@ -251,10 +251,17 @@ def test_only_temporaries_of_writers_that_are_gone_are_removed(tmp_path):
     assert not is_stale(mine) and is_stale(dead) and not is_stale(remote) and is_stale(legacy)
     assert is_stale(unreaped)  # a killed writer whose parent has not reaped it is gone
     zombie.wait()
+    (tmp_path / "timing/train").mkdir(parents=True)  # a killed worker's timing file, deeper
+    timing = (
+        tmp_path
+        / f"timing/train/b.json.0123456789ab.{gone.stdout.strip()}@{socket.gethostname()}.tmp"
+    )
+    timing.write_bytes(b"partial")
     assert remove_stale(tmp_path) == sorted([mine, remote])
     assert sorted(p.name for p in (tmp_path / "train").iterdir()) == sorted(
         [mine.name, remote.name]
     )
+    assert not timing.exists()
 
 
 def test_verify_reports_leftover_temporaries_counts_sizes_and_effect(ds):

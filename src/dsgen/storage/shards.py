@@ -61,9 +61,9 @@ def is_stale(tmp: Path) -> bool:
 
 
 def temporaries(folder: Path) -> list[Path]:
-    """Temporary files of shard and manifest writers under a data set folder."""
-    folder = Path(folder)
-    return sorted([*folder.glob(f"*{TMP_SUFFIX}"), *folder.glob(f"*/*{TMP_SUFFIX}")])
+    """Temporary files of dsgen's writers anywhere under a data set folder: shards, the
+    manifest, and the per-shard timing files two levels down (timing/<split>/)."""
+    return sorted(Path(folder).rglob(f"*{TMP_SUFFIX}"))
 
 
 def remove_stale(folder: Path) -> list[Path]:
