@@ -227,12 +227,6 @@ def phong_eval_pdf(
 
 
 def phong_pdf(mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, wi: mi.Vector3f) -> mi.Float:
-    """Solid-angle density of `phong_sample` giving wi; 0 below the surface."""
-    pd = diffuse_share(mat)
-    cos = dr.dot(n, wi)
-    spec = (
-        (mat.rgloss + 1)
-        * (0.5 * dr.inv_pi)
-        * dr.power(dr.maximum(dr.dot(reflect(wo, n), wi), 0.0), mat.rgloss)
-    )
-    return dr.select(cos > 0, pd * cos * dr.inv_pi + (1 - pd) * spec, 0.0)
+    """Solid-angle density of `phong_sample` giving wi; 0 below the surface (the BRDF value
+    `phong_eval_pdf` computes beside it is never evaluated: Dr.Jit traces only what is used)."""
+    return phong_eval_pdf(mat, n, wo, wi)[1]
