@@ -613,6 +613,9 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
             log.close()
     if world > 1:
         torch.distributed.barrier()
+        # Leave the group before exit: a rank whose gloo threads outlived it aborted at exit
+        # ("terminate called without an active exception", exit -6) now and then.
+        torch.distributed.destroy_process_group()
     return last
 
 
