@@ -7,6 +7,11 @@ gi: + a bounce intersection and the shadow ray from its hit; ibl needs no ray pe
 raw limit is the primary pass alone). The raw rays are the reference's own (same directions,
 lengths and masks) and run through `estimate` like the reference (same lanes, same sample
 loop), so the ratio is what shading costs on top of the rays.
+
+A second limit adds the reads the integrand cannot do without, with no weighting around them:
+do's map radiance (and density) along each ray that escapes, gi's bounce-point material where
+the light reaches it, ibl's map along its two directions and its lobe draw. What the reference
+takes beyond that is its own arithmetic (MIS weights, BRDF values).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from bench_ao import best_of, header
 from dsgen import backend
 
 SPP = {"ao": 64, "do": 256, "gi": 256, "ibl": 256}
+ROUNDS = 5
 
 
 def main() -> None:
@@ -29,13 +35,14 @@ def main() -> None:
     from dsgen.effects.base import ViewContext, make_params
     from dsgen.effects.do import DOParams
     from dsgen.effects.gi import GIParams
+    from dsgen.effects.ibl import IBLParams
     from dsgen.render import jit
     from dsgen.render.attributes import render_attributes
     from dsgen.render.environment import Environment
     from dsgen.render.estimate import estimate
     from dsgen.render.geometry import RenderScene
-    from dsgen.render.materials import MaterialTable, TexturePool
-    from dsgen.render.shading import Radiance, first_hit, shading_normal
+    from dsgen.render.materials import MaterialTable, TexturePool, view_materials
+    from dsgen.render.shading import Radiance, first_hit, phong_sample, shading_normal
     from dsgen.scene import recipe, textures
     from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
@@ -49,56 +56,93 @@ def main() -> None:
     attrs = render_attributes(rs, view.camera, view.light, table)
     light = mi.Point3f(*view.light.position)
 
-    env = Environment.from_name(DOParams().envmap)
+    env = {"do": Environment.from_name(DOParams().envmap)}
+    env["ibl"] = Environment.from_name(IBLParams().envmap)
     radius = {"ao": AOParams().radius, "do": DOParams().radius, "gi": GIParams().radius}
 
-    def rays_only(effect: str) -> Radiance:
-        """The rays the effect's reference traces from the shared first hit, in the same
-        directions and lengths, and nothing else: ao's cosine ray; do's cosine ray and its
-        map-sampled ray where that is above the surface; gi's bounce and, where the light is
-        above the bounce point, its shadow ray. Run by `estimate` as the reference is (same
-        lanes, same loop, misses skipped)."""
+    material_at = view_materials(rs, table)
 
-        def sample(first, sampler):
-            si, hit, n = first
+    def rays_only(effect: str, reads: bool) -> Radiance:
+        """The rays the effect's reference traces from the shared first hit, in the same
+        directions and lengths: ao's cosine ray; do's cosine ray and its map-sampled ray where
+        that is above the surface; gi's bounce and, where the light is above the bounce point,
+        its shadow ray. With `reads`, also what the integrand reads along them. Run by
+        `estimate` as the reference is (same lanes, same loop, misses skipped)."""
+
+        def at_hit(ray, first):
+            si, hit, n = first_hit(ray, first)
+            if effect == "ibl":
+                return si, hit, n, -ray.d, material_at(first[0], hit)
+            return si, hit, n
+
+        def sample(state, sampler):
+            si, hit, n = state[:3]
             reach = jit.scalar(radius.get(effect, 1.0))
 
             def escapes(d, active):
                 ray = si.spawn_ray(d)
                 ray.maxt = reach
-                return dr.select(rs.mi_scene.ray_test(ray, active), 0.0, 1.0)
+                return active & ~rs.mi_scene.ray_test(ray, active)
 
             def cosine():
                 local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d(hit))
                 return mi.Frame3f(n).to_world(local)
 
-            out = mi.Float(0.0)
+            out = mi.Color3f(0.0)
             if effect in ("ao", "do"):
-                out += escapes(cosine(), hit)
+                d = cosine()
+                free = escapes(d, hit)
+                if effect == "do" and reads:
+                    le, pdf = env["do"].eval_pdf(d, free)
+                    out += le * pdf
+                else:
+                    out += dr.select(free, 1.0, 0.0)
             if effect == "do":
-                d, pdf, _ = env.sample(sampler.next_2d(hit), hit)
-                out += escapes(d, hit & (pdf > 0) & (dr.dot(n, d) > 0))
+                d, pdf, uv = env["do"].sample(sampler.next_2d(hit), hit)
+                free = escapes(d, hit & (pdf > 0) & (dr.dot(n, d) > 0))
+                out += env["do"].lookup(uv, free) * pdf if reads else dr.select(free, 1.0, 0.0)
             if effect == "gi":
                 d = cosine()
                 bounce = si.spawn_ray(d)
                 bounce.maxt = reach
                 sy = rs.mi_scene.ray_intersect(bounce, hit)
                 up = hit & sy.is_valid() & (dr.dot(shading_normal(sy, -d), light - sy.p) > 0)
-                out += dr.select(rs.mi_scene.ray_test(sy.spawn_ray_to(light), up), 0.0, 1.0)
-            return mi.Color3f(out)
+                lit = up & ~rs.mi_scene.ray_test(sy.spawn_ray_to(light), up)
+                out += material_at(sy, lit).rdiff if reads else dr.select(lit, 1.0, 0.0)
+            if effect == "ibl" and reads:
+                wo, mat = state[3:]
+                d_e, pdf_e, uv_e = env["ibl"].sample(sampler.next_2d(hit), hit)
+                d_b = phong_sample(mat, n, wo, sampler.next_1d(hit), sampler.next_2d(hit))
+                le_b, pdf_b = env["ibl"].eval_pdf(d_b, hit & (dr.dot(n, d_b) > 0))
+                le_e = env["ibl"].lookup(uv_e, hit & (dr.dot(n, d_e) > 0) & (pdf_e > 0))
+                out += le_e * pdf_e + le_b * pdf_b
+            return out
 
-        return Radiance(first_hit, sample, miss=0.0)
+        return Radiance(at_hit, sample, miss=0.0)
 
-    print(f"{'effect':<6} {'spp':>4} {'reference s':>12} {'unique rays s':>14} {'ratio':>6}")
+    print(
+        f"{'effect':<6} {'spp':>4} {'reference s':>12} {'unique rays s':>14} {'ratio':>6}"
+        f" {'rays + reads s':>15} {'ratio':>6}"
+    )
     for effect, spp in SPP.items():
         spec = EFFECTS[effect]
         renderer = spec.make_renderer(make_params(spec, {}))
         ctx = ViewContext(rs, view, table, attrs, spp, np.random.default_rng(0))
-        t_ref = best_of(lambda: renderer(ctx), 3)  # noqa: B023  (timed now, in this iteration)
-        raw = rays_only(effect)
-        t_raw = best_of(lambda: estimate(view.camera, rs.mi_scene, raw, spp, 0), 3)  # noqa: B023
+        raw, read = rays_only(effect, reads=False), rays_only(effect, reads=True)
+        kernels = {  # timed now, in this iteration
+            "reference": lambda: renderer(ctx),  # noqa: B023
+            "rays": lambda: estimate(view.camera, rs.mi_scene, raw, spp, 0),  # noqa: B023
+            "reads": lambda: estimate(view.camera, rs.mi_scene, read, spp, 0),  # noqa: B023
+        }
+        t = {name: [] for name in kernels}
+        for _ in range(ROUNDS):  # alternating, so that a slow spell on a shared VM hits all three
+            for name, fn in kernels.items():
+                t[name].append(best_of(fn, 2))
+        ref, rays, reads = (min(t[name]) for name in kernels)
         print(
-            f"{effect:<6} {spp:>4} {t_ref:>12.3f} {t_raw:>14.3f} {t_ref / t_raw:>6.2f}", flush=True
+            f"{effect:<6} {spp:>4} {ref:>12.3f} {rays:>14.3f} {ref / rays:>6.2f}"
+            f" {reads:>15.3f} {ref / reads:>6.2f}",
+            flush=True,
         )
 
 

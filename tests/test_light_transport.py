@@ -210,8 +210,8 @@ def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
 
 def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
     """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
-    a coarse map), and the density and radiance `sample` returns are `pdf` and `eval` of the
-    direction it returns."""
+    a coarse map); the density `sample` returns and `eval_pdf`'s of the same direction are its
+    pixel's solid-angle density, and the radiance at the drawn point is `eval_pdf`'s."""
     import drjit as dr
 
     from dsgen.render.environment import Environment, alias_table
@@ -239,12 +239,16 @@ def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(
     expected = pmf * draws
     chi2 = ((counts - expected) ** 2 / expected).sum()
     assert chi2 < n + 6 * np.sqrt(2 * n), chi2  # about n degrees of freedom
-    # The density is the drawn pixel's; a direction that float rounding puts on the
-    # neighbour's side of a pixel edge may look up the neighbour's.
+    # The density of a direction is its pixel's pmf * W H / (2 pi^2 sin theta), in numpy
+    # from the direction alone, for `sample`'s draws and for `eval_pdf` (which reads the pmf
+    # from the bilinear lookup's texels); a direction that float rounding puts on the
+    # neighbour's side of a pixel edge may get the neighbour's.
     le_d, pdf_d = env.eval_pdf(d, mi.Bool(True))
-    np.testing.assert_array_equal(np.array(pdf_d), np.array(env.pdf(d, mi.Bool(True))))
-    differs = ~np.isclose(np.array(pdf_d), np.array(pdf), rtol=1e-5)
+    sin_theta = np.hypot(np.array(d.x), np.array(d.z))
+    expected_pdf = pmf[i * 16 + j] * 16 * 8 / (2 * np.pi**2 * sin_theta)
     on_edge = np.minimum(np.abs(u * 16 - np.round(u * 16)), np.abs(v * 8 - np.round(v * 8))) < 1e-4
-    assert differs.sum() < 1e-4 * draws and on_edge[differs].all(), differs.sum()
+    for density in (np.array(pdf), np.array(pdf_d)):
+        differs = ~np.isclose(density, expected_pdf, rtol=1e-4)
+        assert differs.sum() < 1e-4 * draws and on_edge[differs].all(), differs.sum()
     np.testing.assert_allclose(np.array(le_d), np.array(le), rtol=2e-3, atol=1e-3)
     assert dr.width(d) == draws
