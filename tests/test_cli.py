@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from rich.markup import escape
 from typer.testing import CliRunner
 
 from dsgen import sample
@@ -341,9 +342,27 @@ def test_config_options_are_the_dataclass_fields(module, cls, command, passed):
     for f in parsed:
         if f.name in passed:
             continue
-        assert options[f.name].help == f.doc
+        assert options[f.name].help == escape(f.doc)  # shown as written, not as markup
         if f.default is not inspect_empty():
             assert options[f.name].default == f.default, f.name
+
+
+def test_help_shows_bracketed_words_as_written():
+    """Every command's -h shows each option's bracketed words (pip install 'dsgen[ray]'), which
+    Rich markup read as a style tag and dropped."""
+    import re
+
+    import typer
+
+    group = typer.main.get_command(app)
+    checked = 0
+    for name, cmd in group.commands.items():
+        shown = CliRunner().invoke(app, [name, "-h"], env={"COLUMNS": "200"}).output
+        for param in cmd.params:
+            for word in re.findall(r"\w+\[[^\]\s]*\]", (param.help or "").replace("\\[", "[")):
+                assert word in shown, (name, param.name, word)
+                checked += 1
+    assert checked  # the render command's --executor has one
 
 
 def inspect_empty():

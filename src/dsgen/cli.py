@@ -9,6 +9,7 @@ from typing import Annotated
 
 import click
 import typer
+from rich.markup import escape
 
 from dsgen.options import config_options
 
@@ -131,7 +132,8 @@ ALIASES = {
 
 
 def _opt(help: str, **kw):
-    return typer.Option(help=help, **kw)
+    """An option whose help is shown as written (Rich markup would eat "[ray]" in dsgen[ray])."""
+    return typer.Option(help=escape(help), **kw)
 
 
 @app.command()

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 
 FACTORY = object()
 """The default of a field made by a factory (`field(default_factory=...)`): no literal."""
@@ -71,7 +72,7 @@ def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
             inspect.Parameter(
                 f.name,
                 inspect.Parameter.KEYWORD_ONLY,
-                annotation=Annotated[f.type, typer.Option(help=f.doc)],
+                annotation=Annotated[f.type, typer.Option(help=escape(f.doc))],
                 default=f.default,
             )
             for f in fields
