@@ -15,6 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from pathlib import Path
 
+from dsgen import stopping
 from dsgen.pipeline.plan import Job, Task
 
 EXECUTORS = ("local", "ray")
@@ -30,7 +31,7 @@ def local_renderer(job: Job, variant: str | None, threads: int):
     """This process's TaskRenderer for the job (one per process, reused across its tasks)."""
     global _renderer
     if _renderer is None or _renderer.job.cfg != job.cfg:
-        from dsgen import backend, stopping
+        from dsgen import backend
 
         stopping.install()  # a worker stops cleanly on SIGTERM, as the driver does
 
@@ -154,6 +155,9 @@ def ray_map(
         raise ValueError("--executor ray needs Ray: pip install 'dsgen[ray]'") from None
     if not ray.is_initialized():
         ray.init(address=address, log_to_driver=False)
+        # ray.init replaces the SIGTERM handler with one that exits (code 15, a stack dump, no
+        # resume line): SIGTERM stops a Ray render as it stops a local one.
+        stopping.install()
     remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=3, retry_exceptions=True)(fn)
     pending = [remote.remote(*args) for args in calls]
     try:
