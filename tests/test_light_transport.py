@@ -208,6 +208,37 @@ def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
     assert 3.0 < err[16] / err[256] < 4.6, err
 
 
+def pmfs() -> dict[str, np.ndarray]:
+    """Weights an alias table must rebuild: a map with a sun, smooth and spiky ones, ties."""
+    rng = np.random.default_rng(3)
+    sun = rng.gamma(0.5, 1.0, 256 * 512)
+    sun[1000] = 1e4 * sun.sum()
+    return {
+        "sun": sun,
+        "gamma": rng.gamma(0.5, 1.0, 256 * 512),
+        "ramp": np.linspace(0.0, 1.0, 100_000) + 1e-6,
+        "uniform": np.ones(1000),
+        "two values": rng.permutation(np.repeat([0.5, 1.5], 5000)),
+        "near uniform": 1 + 1e-3 * rng.standard_normal(100_000),
+        "spiky": rng.random(100_000) ** 8 + 1e-9,
+    }
+
+
+@pytest.mark.parametrize("name", list(pmfs()))
+def test_alias_table_draws_every_entry_with_its_probability(name):
+    """prob[i] / n + the (1 - prob[k]) / n of every k aliased to i is pmf[i], to 1e-9 of each
+    entry, with every acceptance probability in [0, 1]."""
+    from dsgen.render.environment import alias_table
+
+    pmf = pmfs()[name]
+    pmf = pmf / pmf.sum()
+    n = len(pmf)
+    prob, alias = alias_table(pmf)
+    assert prob.min() >= 0 and prob.max() <= 1 and alias.max() < n
+    rebuilt = prob / n + np.bincount(alias, (1 - prob) / n, minlength=n)
+    np.testing.assert_allclose(rebuilt, pmf, rtol=1e-9)
+
+
 def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
     """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
     a coarse map); the density `sample` returns and `eval_pdf`'s of the same direction are its

@@ -166,16 +166,28 @@ def polar_sine(d: mi.Vector3f) -> mi.Float:
 
 
 def alias_table(pmf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vose's alias table of a pmf: (acceptance probability, alias) per entry, so that entry i
-    is drawn as i with chance prob[i] / n and as alias[i] with (1 - prob[i]) / n."""
+    """An alias table of a pmf: (acceptance probability, alias) per entry, so that entry i is
+    drawn as i with chance prob[i] / n and as alias[i] with (1 - prob[i]) / n.
+
+    Vose's pairing in vectorised rounds (a Python loop took 7.5 s for a 4K map): every light
+    entry (n pmf < 1) takes its deficit from the heavy entry in whose share of the cumulative
+    excess its cumulative deficit starts; heavies left below 1 are light in the next round.
+    A heavy never gives more than it has beyond 1 plus one light's deficit, so no weight turns
+    negative, and each round leaves at most the heavies open."""
     n = len(pmf)
     scaled = pmf * n
     prob, alias = np.ones(n), np.arange(n, dtype=np.uint32)
-    small = [i for i in range(n) if scaled[i] < 1.0]
-    large = [i for i in range(n) if scaled[i] >= 1.0]
-    while small and large:
-        s, g = small.pop(), large.pop()
-        prob[s], alias[s] = scaled[s], g
-        scaled[g] -= 1.0 - scaled[s]
-        (small if scaled[g] < 1.0 else large).append(g)
-    return prob, alias  # what is left (rounding) keeps prob 1: drawn as itself
+    open_ = np.arange(n)
+    while True:
+        light, heavy = open_[scaled[open_] < 1.0], open_[scaled[open_] >= 1.0]
+        deficit = 1.0 - scaled[light]
+        giver = np.searchsorted(
+            np.cumsum(scaled[heavy] - 1.0), np.cumsum(deficit) - deficit, "right"
+        )
+        paired = giver < len(heavy)
+        if not paired.any():  # done, or only rounding left: those entries keep prob 1
+            return prob, alias
+        taken = light[paired]
+        prob[taken], alias[taken] = scaled[taken], heavy[giver[paired]]
+        scaled[heavy] -= np.bincount(giver[paired], deficit[paired], minlength=len(heavy))
+        open_ = np.concatenate([light[~paired], heavy])
