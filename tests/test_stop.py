@@ -193,37 +193,17 @@ def test_train_checkpoints_on_sigterm_and_resumes_from_that_step(want, tmp_path)
     assert rows[-1]["step"] == 400
 
 
-def test_workers_forward_sigterm_and_the_rerun_completes(want, tmp_path):
-    """`--workers 2`: SIGTERM to the driver alone reaches the workers (forwarded), the line is
-    the same, and the rerun ends with the uninterrupted bytes."""
+@pytest.mark.parametrize(
+    "executor", [("--workers", "2"), ("--executor", "ray")], ids=["workers", "ray"]
+)
+def test_sigterm_to_the_driver_stops_its_workers_and_the_rerun_completes(want, tmp_path, executor):
+    """SIGTERM to the driver alone: `--workers 2` forwards it to the workers; `--executor ray`
+    keeps dsgen's handler (ray.init's own exited with code 15 and a stack dump). Either way the
+    line and exit code are a local render's, and the rerun ends with the uninterrupted bytes."""
+    if "ray" in executor:
+        pytest.importorskip("ray")
     out = tmp_path / "w"
-    args = [*RENDER[:-1], "1", "--workers", "2", "--out", out]  # six one-view shards
-    p = dsgen(*args)
-    for line in p.stderr:
-        if " 1/6 views" in line:
-            p.send_signal(signal.SIGTERM)
-            break
-    _, err = p.communicate(timeout=600)
-    assert p.returncode == 143, err
-    last = err.strip().splitlines()[-1]
-    assert "dsgen: stopped by SIGTERM: " in last and "resume with: dsgen render" in last
-    command = shlex.split(last.split("resume with: ", 1)[1])
-    again = run(*command[1:])
-    assert again.returncode == 0, again.stderr
-    shards = sorted((out / "train").glob("*.tar"))
-    assert len(shards) == 6 and not list(out.rglob("*.tmp"))
-    want_views = [m for _, m in read_samples(want / SHARD)]
-    got_views = [m for s in shards for _, m in read_samples(s)]
-    assert got_views == want_views  # the same samples, one per shard
-
-
-def test_a_ray_render_stops_on_sigterm_and_the_rerun_completes(want, tmp_path):
-    """`--executor ray`: SIGTERM to the driver gives the same line and exit code as a local
-    render (ray.init's own handler exited with code 15 and a stack dump), and the rerun ends
-    with the uninterrupted samples."""
-    pytest.importorskip("ray")
-    out = tmp_path / "ray"
-    p = dsgen(*RENDER[:-1], "1", "--executor", "ray", "--out", out)  # six one-view shards
+    p = dsgen(*RENDER[:-1], "1", *executor, "--out", out)  # six one-view shards
     for line in p.stderr:
         if " 1/6 views" in line:
             p.send_signal(signal.SIGTERM)
@@ -233,9 +213,11 @@ def test_a_ray_render_stops_on_sigterm_and_the_rerun_completes(want, tmp_path):
     last = err.strip().splitlines()[-1]
     assert "dsgen: stopped by SIGTERM: " in last and "resume with: dsgen render" in last
     assert len(list((out / "train").glob("*.tar"))) < 6  # interrupted for real
-    again = run(*shlex.split(last.split("resume with: ", 1)[1])[1:])
+    command = shlex.split(last.split("resume with: ", 1)[1])
+    again = run(*command[1:])
     assert again.returncode == 0, again.stderr
     shards = sorted((out / "train").glob("*.tar"))
     assert len(shards) == 6 and not list(out.rglob("*.tmp"))
     want_views = [m for _, m in read_samples(want / SHARD)]
-    assert [m for s in shards for _, m in read_samples(s)] == want_views
+    got_views = [m for s in shards for _, m in read_samples(s)]
+    assert got_views == want_views  # the same samples, one per shard
