@@ -5,6 +5,7 @@ on the CPU and, where present, on CUDA. Frames are rendered scenes resampled to 
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import tempfile
 from pathlib import Path
@@ -34,9 +35,13 @@ def frame_of(ds: Path, device: torch.device) -> Frame:
 def main() -> None:
     from dsgen.pipeline.run import render_dataset
 
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cuda-only", action="store_true", help="skip the CPU (a GPU check)")
+    cuda_only = parser.parse_args().cuda_only
     backend.variant()
     header("dsgen baselines benchmark: ms per 768 x 512 frame")
-    devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
+    devices = [] if cuda_only else [torch.device("cpu")]
+    devices += [torch.device("cuda")] if torch.cuda.is_available() else []
     with tempfile.TemporaryDirectory() as tmp:
         for effect, spec in EFFECTS.items():
             methods = [m for m in for_effect(effect) if m.name != "trivial"]
