@@ -35,7 +35,7 @@ def frame_of(ds: Path, device: torch.device) -> Frame:
 def main() -> None:
     from dsgen.pipeline.run import render_dataset
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cuda-only", action="store_true", help="skip the CPU (a GPU check)")
     cuda_only = parser.parse_args().cuda_only
     backend.variant()
