@@ -54,8 +54,8 @@ bench: setup
 
 # ruff check and format check.
 lint: setup
-	.venv/bin/ruff check src tests bench
-	.venv/bin/ruff format --check src tests bench
+	.venv/bin/ruff check src tests bench scripts
+	.venv/bin/ruff format --check src tests bench scripts
 
 # Remove the virtual environment, demo data and caches.
 clean:
