@@ -153,7 +153,8 @@ def ray_map(
         import ray
     except ImportError:
         raise ValueError("--executor ray needs Ray: pip install 'dsgen[ray]'") from None
-    if not ray.is_initialized():
+    started = not ray.is_initialized()
+    if started:
         ray.init(address=address, log_to_driver=False)
         # ray.init replaces the SIGTERM handler with one that exits (code 15, a stack dump, no
         # resume line): SIGTERM stops a Ray render as it stops a local one.
@@ -164,9 +165,13 @@ def ray_map(
         while pending:
             finished, pending = ray.wait(pending, num_returns=1)
             done(ray.get(finished[0]))
-    except BaseException:  # stopped: each running task gets a KeyboardInterrupt, keeping its work
-        for ref in pending:
-            ray.cancel(ref)
+    except BaseException:
+        # Stopped or failed: the tasks end with the Ray session this call began, and what they
+        # wrote stays in their temporaries for the rerun. Cancelling them instead crashed Ray
+        # now and then (exit code 1, "Tried to complete task that was not pending": a race in
+        # Ray between a cancel and a task's reply), and without either they ran on to the end.
+        if started:
+            ray.shutdown()
         raise
 
 
