@@ -199,7 +199,7 @@ def test_train_checkpoints_on_sigterm_and_resumes_from_that_step(want, tmp_path)
 def test_sigterm_to_the_driver_stops_its_workers_and_the_rerun_completes(want, tmp_path, executor):
     """SIGTERM to the driver alone: `--workers 2` forwards it to the workers; `--executor ray`
     keeps dsgen's handler (ray.init's own exited with code 15 and a stack dump) and ends its Ray
-    session (cancelling the tasks crashed Ray 1 run in 3, exit code 1). Either way the line and
+    session (cancelling its tasks crashed Ray in 1 of 5 runs, exit code 1). Either way the line and
     exit code are a local render's, and the rerun ends with the uninterrupted bytes."""
     if "ray" in executor:
         pytest.importorskip("ray")
