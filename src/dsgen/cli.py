@@ -9,9 +9,8 @@ from typing import Annotated
 
 import click
 import typer
-from rich.markup import escape
 
-from dsgen.options import config_options
+from dsgen.options import config_options, opt
 
 HELP = {"help_option_names": ["-h", "--help"]}
 app = typer.Typer(
@@ -131,50 +130,41 @@ ALIASES = {
 """Shorthand render options: the effect parameter each sets, and the effects it applies to."""
 
 
-def _opt(help: str, **kw):
-    """An option whose help is shown as written (Rich markup would eat "[ray]" in dsgen[ray])."""
-    return typer.Option(help=escape(help), **kw)
-
-
 @app.command()
 @errors
 @config_options("dsgen.pipeline.plan", "RenderConfig", exclude=("scenes", "texture_dirs", "params"))
 def render(
     fields: dict,
-    out: Annotated[Path, _opt("Data set folder (created; an existing one is resumed).")],
-    scenes: Annotated[str, _opt("Comma-separated: built-in names, train, test, all, recipes.")] = (
+    out: Annotated[Path, opt("Data set folder (created; an existing one is resumed).")],
+    scenes: Annotated[str, opt("Comma-separated: built-in names, train, test, all, recipes.")] = (
         "all"
     ),
     textures: Annotated[
-        list[Path] | None, _opt("Image folder added to the texture pool (repeatable).")
+        list[Path] | None, opt("Image folder added to the texture pool (repeatable).")
     ] = None,
     param: Annotated[
         list[str] | None,
-        _opt(
+        opt(
             "Effect parameter NAME=VALUE, a number or a range low:high (repeatable; "
             "see 'dsgen effects')."
         ),
     ] = None,
-    ao_radius: Annotated[
-        float | None, _opt("AO radius, metres (ao, multi, do; default 1).")
-    ] = None,
-    ao_weighting: Annotated[
-        str | None, _opt("AO weighting: cosine or uniform (ao, multi).")
-    ] = None,
-    gi_radius: Annotated[float | None, _opt("GI bounce radius, metres (gi; default 2).")] = None,
+    ao_radius: Annotated[float | None, opt("AO radius, metres (ao, multi, do; default 1).")] = None,
+    ao_weighting: Annotated[str | None, opt("AO weighting: cosine or uniform (ao, multi).")] = None,
+    gi_radius: Annotated[float | None, opt("GI bounce radius, metres (gi; default 2).")] = None,
     envmap: Annotated[
-        str | None, _opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
+        str | None, opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
     ] = None,
     variant: Annotated[
-        str | None, _opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
+        str | None, opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")
     ] = None,
-    threads: Annotated[int, _opt("Renderer threads (0: all cores, shared by the workers).")] = 0,
-    workers: Annotated[int | None, _opt("Local worker processes (default 1).")] = None,
-    executor: Annotated[str, _opt("local, or ray (pip install 'dsgen[ray]').")] = "local",
-    address: Annotated[str | None, _opt("Ray cluster address (e.g. auto).")] = None,
-    task_index: Annotated[int | None, _opt("Render only slice TASK_INDEX of --num-tasks.")] = None,
-    num_tasks: Annotated[int | None, _opt("Number of slices (a Slurm array's size).")] = None,
-    finalize: Annotated[bool, _opt("Only write dataset.json from the shards present.")] = False,
+    threads: Annotated[int, opt("Renderer threads (0: all cores, shared by the workers).")] = 0,
+    workers: Annotated[int | None, opt("Local worker processes (default 1).")] = None,
+    executor: Annotated[str, opt("local, or ray (pip install 'dsgen[ray]').")] = "local",
+    address: Annotated[str | None, opt("Ray cluster address (e.g. auto).")] = None,
+    task_index: Annotated[int | None, opt("Render only slice TASK_INDEX of --num-tasks.")] = None,
+    num_tasks: Annotated[int | None, opt("Number of slices (a Slurm array's size).")] = None,
+    finalize: Annotated[bool, opt("Only write dataset.json from the shards present.")] = False,
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
@@ -250,8 +240,8 @@ def render(
 @errors
 def preview(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    samples: Annotated[int, _opt("Samples per split.")] = 8,
-    out: Annotated[Path | None, _opt("Folder for the PNGs (default: DATASET/preview).")] = None,
+    samples: Annotated[int, opt("Samples per split.")] = 8,
+    out: Annotated[Path | None, opt("Folder for the PNGs (default: DATASET/preview).")] = None,
 ):
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
     from dsgen.preview import preview as make
@@ -265,18 +255,18 @@ def preview(
 @errors
 def augment_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    out: Annotated[Path | None, _opt("Write here instead of adding -aug shards in place.")] = None,
+    out: Annotated[Path | None, opt("Write here instead of adding -aug shards in place.")] = None,
     all8: Annotated[
         bool, typer.Option("--all8", help="The whole dihedral group (8), not the paper's 6.")
     ] = False,
     allow_env_flips: Annotated[
-        bool, _opt("Flip ibl/do data although the map is not mirrored.")
+        bool, opt("Flip ibl/do data although the map is not mirrored.")
     ] = False,
     allow_capture_transforms: Annotated[
-        bool, _opt("Rotate and flip captured (rs) data although its light is fixed to the camera.")
+        bool, opt("Rotate and flip captured (rs) data although its light is fixed to the camera.")
     ] = False,
-    executor: Annotated[str, _opt("local, or ray: one Ray task per shard.")] = "local",
-    address: Annotated[str | None, _opt("Ray cluster address (e.g. auto).")] = None,
+    executor: Annotated[str, opt("local, or ray: one Ray task per shard.")] = "local",
+    address: Annotated[str | None, opt("Ray cluster address (e.g. auto).")] = None,
 ):
     """Rotate (90 degree steps) and flip every base sample, vectors transformed with the image."""
     from dsgen import augment
@@ -330,7 +320,7 @@ def upgrade_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.
 @errors
 def stats_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    out: Annotated[Path | None, _opt("Also write the table as JSON to this file.")] = None,
+    out: Annotated[Path | None, opt("Also write the table as JSON to this file.")] = None,
 ):
     """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels), and
     the NaN/Inf count."""
@@ -364,7 +354,7 @@ def stats_cmd(
 @errors
 def merge_cmd(
     datasets: Annotated[list[Path], typer.Argument(help="Data set folders of one effect.")],
-    out: Annotated[Path, _opt("The merged data set folder (new or empty).")],
+    out: Annotated[Path, opt("The merged data set folder (new or empty).")],
 ):
     """Merge data sets of the same effect and channel layout into one."""
     from dsgen.datasets import merge
@@ -379,9 +369,9 @@ def merge_cmd(
 @config_options("dsgen.train", "TrainConfig", exclude=("data", "out"))
 def train_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    out: Annotated[Path, _opt("The run folder (config, checkpoint, logs).")],
+    out: Annotated[Path, opt("The run folder (config, checkpoint, logs).")],
     fields: dict,
-    resume: Annotated[bool, _opt("Continue from the run's last checkpoint.")] = False,
+    resume: Annotated[bool, opt("Continue from the run's last checkpoint.")] = False,
 ):
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
     from dsgen.train import TrainConfig, train
@@ -411,21 +401,21 @@ def _method_values(items: list[str], names: list[str]) -> dict[str, dict]:
 def evaluate_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    split: Annotated[str, _opt("train, val or test.")] = "test",
+    split: Annotated[str, opt("train, val or test.")] = "test",
     baseline: Annotated[
         list[str] | None,
-        _opt(
+        opt(
             "A classic shader to score beside the network (repeatable; 'all': every method of "
             "the effect; see 'dsgen baselines')."
         ),
     ] = None,
     param: Annotated[
-        list[str] | None, _opt("Baseline setting METHOD.NAME=VALUE (repeatable).")
+        list[str] | None, opt("Baseline setting METHOD.NAME=VALUE (repeatable).")
     ] = None,
     same_time: Annotated[
-        bool, _opt("Give each baseline the ladder setting of the network's time at 768 x 512.")
+        bool, opt("Give each baseline the ladder setting of the network's time at 768 x 512.")
     ] = False,
-    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "cpu",
+    device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
 ):
     """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
     screen-space shaders (optionally at the network's run time)."""
@@ -473,13 +463,13 @@ def _print_table(table: dict) -> None:
 def baseline_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     method_name: Annotated[str, typer.Option("--method", help="See 'dsgen baselines'.")],
-    split: Annotated[str, _opt("train, val or test.")] = "test",
-    param: Annotated[list[str] | None, _opt("Method setting NAME=VALUE (repeatable).")] = None,
-    preset: Annotated[str | None, _opt("A named setting of the method (e.g. paper).")] = None,
+    split: Annotated[str, opt("train, val or test.")] = "test",
+    param: Annotated[list[str] | None, opt("Method setting NAME=VALUE (repeatable).")] = None,
+    preset: Annotated[str | None, opt("A named setting of the method (e.g. paper).")] = None,
     out: Annotated[
-        Path | None, _opt("Folder for its images (<key>.<method>.exr), json and sheet.")
+        Path | None, opt("Folder for its images (<key>.<method>.exr), json and sheet.")
     ] = None,
-    device: Annotated[str, _opt("auto (cuda if present), cpu or cuda.")] = "cpu",
+    device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
     from dsgen.evaluate import method, score_baseline
@@ -519,7 +509,7 @@ def baselines_cmd():
 @errors
 def report_cmd(
     runs: Annotated[list[Path], typer.Argument(help="Training run folders, evaluated.")],
-    split: Annotated[str, _opt("The evaluated split.")] = "test",
+    split: Annotated[str, opt("The evaluated split.")] = "test",
 ):
     """Print the Table 1 rows of trained runs (Markdown), the paper's SSIM and ms beside."""
     from dsgen.report import markdown, row
@@ -533,7 +523,7 @@ def report_cmd(
 def shade_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     attrs: Annotated[Path, typer.Argument(help="A sample's <key>.attrs.exr.")],
-    out: Annotated[Path, _opt("The output EXR (the reference's channels: R, G, B or Y).")],
+    out: Annotated[Path, opt("The output EXR (the reference's channels: R, G, B or Y).")],
 ):
     """Run a trained Deep Shader on one sample's attribute buffers."""
     from dsgen.evaluate import shade
@@ -546,7 +536,7 @@ def shade_cmd(
 @errors
 def export_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
-    out: Annotated[Path, _opt("The ONNX file to write.")],
+    out: Annotated[Path, opt("The ONNX file to write.")],
 ):
     """Export a trained Deep Shader as ONNX: any batch and image size, input channels named in
     its metadata."""
@@ -593,7 +583,7 @@ def _show(value) -> str:
 def write_envmaps(
     out: Annotated[
         Path | None,
-        _opt(
+        opt(
             "Folder to write the maps into (default: where render reads them, DSGEN_ENVMAPS "
             "or the checkout's textures/env)."
         ),
@@ -621,9 +611,9 @@ def ingest_rgbd(
     src: Annotated[
         Path, typer.Argument(help="A TUM-style sequence, rgb/ + depth/, or a folder of them.")
     ],
-    out: Annotated[Path, _opt("The data set folder (new, or an interrupted ingest to resume).")],
+    out: Annotated[Path, opt("The data set folder (new, or an interrupted ingest to resume).")],
     fields: dict,
-    test: Annotated[list[str] | None, _opt("A sequence for the test split (repeatable).")] = None,
+    test: Annotated[list[str] | None, opt("A sequence for the test split (repeatable).")] = None,
 ):
     """RGB-D frames as a Real Shading (rs) data set: Ps, Ns, Ds, mask from the depth, the
     photograph as the reference."""
@@ -638,11 +628,11 @@ def ingest_rgbd(
 @errors
 def export_rgbd_cmd(
     dataset: Annotated[Path, typer.Argument(help="A rendered data set with --attributes all.")],
-    out: Annotated[Path, _opt("A new folder: one TUM-style sequence per scene.")],
-    colour: Annotated[str, _opt("The colour: a stored buffer (L, Ldiff, ...) or reference.")] = "L",
-    exposure: Annotated[float, _opt("Colour scale before the 8-bit sRGB encoding.")] = 1.0,
+    out: Annotated[Path, opt("A new folder: one TUM-style sequence per scene.")],
+    colour: Annotated[str, opt("The colour: a stored buffer (L, Ldiff, ...) or reference.")] = "L",
+    exposure: Annotated[float, opt("Colour scale before the 8-bit sRGB encoding.")] = 1.0,
     depth_scale: Annotated[
-        float, _opt("16-bit depth units per metre (1000: mm, up to 65 m; TUM's 5000: 13 m).")
+        float, opt("16-bit depth units per metre (1000: mm, up to 65 m; TUM's 5000: 13 m).")
     ] = 1000.0,
 ):
     """Write a rendered data set as RGB-D captures (to mix with captured data, or test ingest)."""

@@ -19,6 +19,13 @@ from typing import Annotated, Any
 import typer
 from rich.markup import escape
 
+
+def opt(help: str, **kw):
+    """A typer option whose help is shown as written: Rich markup would take the "[ray]" of
+    "pip install 'dsgen[ray]'" for a style and drop it."""
+    return typer.Option(help=escape(help), **kw)
+
+
 FACTORY = object()
 """The default of a field made by a factory (`field(default_factory=...)`): no literal."""
 
@@ -72,7 +79,7 @@ def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
             inspect.Parameter(
                 f.name,
                 inspect.Parameter.KEYWORD_ONLY,
-                annotation=Annotated[f.type, typer.Option(help=escape(f.doc))],
+                annotation=Annotated[f.type, opt(f.doc)],
                 default=f.default,
             )
             for f in fields
