@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import tempfile
 from pathlib import Path
 
@@ -38,6 +39,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cuda-only", action="store_true", help="skip the CPU (a GPU check)")
     cuda_only = parser.parse_args().cuda_only
+    if cuda_only and not torch.cuda.is_available():
+        print("bench_baselines: --cuda-only needs a CUDA device; torch sees none", file=sys.stderr)
+        sys.exit(2)
     backend.variant()
     header("dsgen baselines benchmark: ms per 768 x 512 frame")
     devices = [] if cuda_only else [torch.device("cpu")]

@@ -159,9 +159,19 @@ def main() -> int:
         p.add_argument("dir", type=Path)
         p.add_argument("--effects", default="", help="comma-separated; default: all rendered")
     args = parser.parse_args()
-    if args.step == "check":
-        args.work.mkdir(parents=True, exist_ok=True)
-    return check(args) if args.step == "check" else against(args)
+    if args.step == "against":
+        return against(args)
+    effects = rendered_effects(args.effects)
+    missing = [e for e in effects if not (args.dir / e / "render.json").is_file()]
+    if missing:
+        print(
+            f"device_check: no llvm render of {', '.join(missing)} in '{args.dir}'; expected the "
+            f"folder that `device_check.py against {args.dir}` fills",
+            file=sys.stderr,
+        )
+        return 2
+    args.work.mkdir(parents=True, exist_ok=True)
+    return check(args)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+import torch
 
 SCRIPT = Path(__file__).parents[1] / "scripts" / "device_check.py"
 
@@ -53,3 +55,22 @@ def test_the_comparison_measures_what_differs():
     off = compare(gpu, cpu)
     assert off["Ps pixels off by > 1e-3"] == 2 / 32 and off["mask pixels off by > 1e-3"] == 0
     assert abs(off["reference mean, relative difference"] - 0.05) < 1e-6
+
+
+def test_a_check_without_its_llvm_renders_is_one_line_and_exit_2(tmp_path):
+    done = run("check", tmp_path / "nothing", "--effects", "ao,gi", "--work", tmp_path / "w")
+    assert done.returncode == 2 and not (tmp_path / "w").exists()
+    assert done.stderr.strip() == (
+        f"device_check: no llvm render of ao, gi in '{tmp_path / 'nothing'}'; expected the folder "
+        f"that `device_check.py against {tmp_path / 'nothing'}` fills"
+    )
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the refusal without CUDA")
+def test_a_cuda_only_baseline_bench_without_cuda_is_one_line_and_exit_2():
+    bench = SCRIPT.parents[1] / "bench" / "bench_baselines.py"
+    done = subprocess.run([sys.executable, bench, "--cuda-only"], capture_output=True, text=True)
+    assert done.returncode == 2 and not done.stdout
+    assert done.stderr.strip().splitlines() == [
+        "bench_baselines: --cuda-only needs a CUDA device; torch sees none"
+    ]
