@@ -163,19 +163,22 @@ def bilinear_repeat(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray
 
 
 def test_texture_is_box_mapped(mi):
-    """Seen from above, the floor's texture repeats once per `tile` metres along world x and z."""
+    """Seen from above, the floor's texture repeats once per `tile` metres along world x and z,
+    each colour channel its own (the pool's second layer, whose channels all differ)."""
     tex = np.array([[1.0, 0.5], [0.25, 0.0]], np.float32)
-    pool = np.repeat(tex[None, :, :, None], 3, axis=3)
-    mat = Material((1.0, 1.0, 1.0), (0, 0, 0), 1.0, texture=0, tile=0.5)
+    channels = np.stack([tex, np.roll(tex, 1), 1 - tex], axis=-1)
+    pool = np.stack([np.zeros_like(channels), channels])
+    mat = Material((1.0, 1.0, 1.0), (0, 0, 0), 1.0, texture=1, tile=0.5)
     cam = Camera(look_at([0, 2, 0], [0, 0, 0], up=(0, 0, -1)), 50.0, 64, 64)
     scene = floor_and_wall(50.0)
     a = attributes_of(scene, cam, PointLight((0, 3, 0), (1, 1, 1)), [mat, GREY], pool)
     p = a["Ps"].reshape(-1, 3) @ cam.rotation.T + cam.origin
     origin = scene.objects[0].vertices.min(0)  # box mapping starts at the object's bbox minimum
     u, v = ((p[:, 0] - origin[0]) / 0.5) % 1, ((p[:, 2] - origin[2]) / 0.5) % 1
-    expected = bilinear_repeat(tex, u, v)
-    np.testing.assert_allclose(a["Rdiff"][..., 0].ravel(), expected, atol=2e-3)
-    assert np.ptp(expected) > 0.9  # the view spans several periods of the texture
+    for c in range(3):
+        expected = bilinear_repeat(channels[..., c], u, v)
+        np.testing.assert_allclose(a["Rdiff"][..., c].ravel(), expected, atol=2e-3)
+        assert np.ptp(expected) > 0.9  # the view spans several periods of the texture
 
 
 def test_positions_and_mask_agree_with_mitsuba_aov_at_pixel_centres(mi):

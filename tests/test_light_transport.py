@@ -239,6 +239,32 @@ def test_alias_table_draws_every_entry_with_its_probability(name):
     np.testing.assert_allclose(rebuilt, pmf, rtol=1e-9)
 
 
+def test_tables_read_as_packets_start_on_64_byte_boundaries_with_their_bits(mi):
+    """`jit.floats` copies any numpy array, at any offset, to a 64-byte boundary bit for bit
+    (alias indices ride as float bits) and keeps it alive; the map's texels and alias entries
+    and the pool's texels are made with it (numpy's 16-byte offset made ibl 1.5x slower)."""
+    import gc
+
+    from dsgen.render import jit
+    from dsgen.render.environment import Environment
+    from dsgen.render.materials import TexturePool
+
+    def start(a):
+        return np.from_dlpack(a).ctypes.data % 64
+
+    bits = np.arange(1000, dtype=np.uint32).view(np.float32)  # denormals and zero
+    for offset in range(0, 16):
+        buffer = np.concatenate([np.zeros(offset, np.float32), bits])
+        device = jit.floats(buffer[offset:])
+        del buffer
+        gc.collect()
+        assert start(device) == 0
+        np.testing.assert_array_equal(np.array(device).view(np.uint32), np.arange(1000))
+    env = Environment(np.random.default_rng(0).random((8, 16, 3), np.float32))
+    pool = TexturePool(np.random.default_rng(1).random((2, 4, 4, 3), np.float32))
+    assert start(env.data) == start(env.alias) == start(pool.data) == 0
+
+
 def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
     """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
     a coarse map); the density `sample` returns and `eval_pdf`'s of the same direction are its

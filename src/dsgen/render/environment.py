@@ -17,6 +17,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from dsgen.render import jit
+
 FLOOR = 1e-3
 """Share of the mean luminance added to every pixel's sampling weight."""
 
@@ -67,7 +69,7 @@ class Environment:
         # Each texel carries its pixel's pmf as alpha, so a direction's radiance and density
         # come from the same four loads.
         rgba = np.concatenate([image, pmf32.reshape(self.height, self.width, 1)], axis=-1)
-        self.data = mi.Float(np.ascontiguousarray(rgba, np.float32).ravel())
+        self.data = jit.floats(rgba)
         # Alias entries as packets (acceptance, alias index bits, its pmf, the alias's pmf):
         # one load per draw, where there were three (do 3 %, ibl 6 to 9 % faster with the
         # texels' pmf, side by side).
@@ -75,7 +77,7 @@ class Environment:
         entries = np.stack(
             [prob.astype(np.float32), alias.view(np.float32), pmf32, pmf32[alias]], axis=-1
         )
-        self.alias = mi.Float(np.ascontiguousarray(entries).ravel())
+        self.alias = jit.floats(entries)
 
     def _pick(self, u: mi.Float, active: mi.Bool) -> tuple[mi.UInt32, mi.Float, mi.Float]:
         """(pixel index drawn with the pmf, its pmf, u's remaining uniform fraction) by the

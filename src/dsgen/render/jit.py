@@ -1,4 +1,5 @@
-"""Per-view values as opaque kernel inputs: a new view then reuses the compiled kernels.
+"""Host values as kernel inputs: per-view values as opaque inputs, so that a new view reuses the
+compiled kernels, and tables as aligned device arrays.
 
 A Python float or tuple used in a Dr.Jit expression becomes a literal in the kernel; a different
 value per view would compile a new kernel for every view (about 0.1 s each).
@@ -9,6 +10,18 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+
+
+def floats(a: np.ndarray) -> mi.Float:
+    """a's values, flattened to float32, as a device array starting on a 64-byte boundary.
+    Dr.Jit maps a numpy array's memory in place and numpy aligns only to 16 bytes: map texel
+    packets at 16 mod 32 made ibl and do 1.5x slower than at 0 mod 32 (Zen 3, side by side)."""
+    a = np.ascontiguousarray(a, np.float32).ravel()
+    buffer = np.empty(a.size + 16, np.float32)
+    start = -buffer.ctypes.data % 64 // 4
+    aligned = buffer[start : start + a.size]
+    aligned[:] = a
+    return mi.Float(aligned)
 
 
 def scalar(v: float) -> mi.Float:

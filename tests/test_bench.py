@@ -1,0 +1,33 @@
+"""The benchmark scripts' own checks: bad arguments get one line and exit 2 before any work."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(BENCH / "bench_versions.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_bench_versions_refuses_an_unknown_effect_or_too_few_pairs_in_one_line():
+    for args, bad in ((("--effects", "ao,fog"), "fog"), (("--pairs", "1"), "--pairs 1")):
+        got = run(*args)
+        assert got.returncode == 2 and got.stdout == ""
+        (line,) = got.stderr.splitlines()
+        assert bad in line and "expected" in line
+
+
+def test_bench_versions_skips_a_revision_this_checkout_lacks():
+    got = run("0000000000000000000000000000000000000000", "--effects", "ao")
+    assert got.returncode == 0
+    assert got.stdout.strip() == (
+        "# bench_versions: skipped, no git checkout here holds "
+        "0000000000000000000000000000000000000000"
+    )
