@@ -146,3 +146,23 @@ def test_sampled_materials_conserve_energy():
     textured = np.mean([m.texture >= 0 for m in mats])
     assert 0.4 < textured < 0.6 and max(m.texture for m in mats) < 10
     assert all(min(m.rscatt) > 0 for m in mats)
+
+
+def test_the_ray_probe_keeps_a_cameras_cast_until_the_geometry_moves(mi):
+    """One probe asked about many lights for one camera (it casts once) answers as a fresh
+    probe does for each; once `displaced` moves the wall out of the light's way, the same
+    camera's answer is the moved scene's."""
+    from dsgen.render.geometry import RayProbe, RenderScene
+
+    rs = RenderScene(floor_and_wall(1.0))
+    camera = Camera(look_at([0, 3, 0], [0, 0, 0], up=(0, 0, -1)), 60.0, 64, 64)
+    behind_wall, in_front = (3.0, 1.0, 0.0), (-1.0, 2.0, 0.0)
+    kept = [rs.probe.lit(camera, p) for p in (behind_wall, in_front, behind_wall)]
+    fresh = [RayProbe(rs.mi_scene).lit(camera, p) for p in (behind_wall, in_front, behind_wall)]
+    assert kept == fresh and kept[0] < 0.01 and kept[1] > 0.9
+    assert rs.probe.view(camera) == RayProbe(rs.mi_scene).view(camera)
+    with rs.displaced() as move:
+        move({1: np.array([10.0, 0.0, 0.0])})
+        moved = rs.probe.lit(camera, behind_wall)
+        assert moved > 0.9 and moved == RayProbe(rs.mi_scene).lit(camera, behind_wall)
+    assert rs.probe.lit(camera, behind_wall) == kept[0]

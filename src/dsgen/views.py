@@ -97,9 +97,10 @@ class SurfaceSampler:
         return t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0])
 
 
-def camera_box(scene: Scene) -> np.ndarray:
-    """(2, 3) box that sampled camera positions lie in: the scene's footprint at head heights."""
-    lo, hi = scene.bounds
+def camera_box(bounds: np.ndarray) -> np.ndarray:
+    """(2, 3) box that sampled camera positions lie in: the footprint of a scene with `bounds`
+    at head heights."""
+    lo, hi = bounds
     margin = 0.05 * (hi - lo)
     height = hi[1] - lo[1]
     return np.array(
@@ -145,9 +146,10 @@ def view_material(o: SceneObject, rng: np.random.Generator, cfg: ViewConfig) -> 
     return m if o.texture_mode == "random" else dataclasses.replace(m, texture=-1)
 
 
-def sample_light(rng: np.random.Generator, scene: Scene) -> PointLight:
-    """A point light anywhere in the scene's box above the floor, bright enough to expose it."""
-    lo, hi = scene.bounds
+def sample_light(rng: np.random.Generator, bounds: np.ndarray) -> PointLight:
+    """A point light anywhere in a scene's box `bounds` above the floor, bright enough to
+    expose it."""
+    lo, hi = bounds
     size = np.linalg.norm(hi - lo)
     top = lo[1] + max(1.0, 0.9 * (hi[1] - lo[1]))
     pos = rng.uniform([lo[0], lo[1] + 0.3, lo[2]], [hi[0], top, hi[2]])
@@ -156,12 +158,12 @@ def sample_light(rng: np.random.Generator, scene: Scene) -> PointLight:
 
 
 def light_for(
-    rng: np.random.Generator, scene: Scene, camera: Camera, cfg: ViewConfig, probe: Probe
+    rng: np.random.Generator, bounds: np.ndarray, camera: Camera, cfg: ViewConfig, probe: Probe
 ) -> PointLight:
     """The first sampled light reaching `cfg.min_lit` of the view, else the best of the tries."""
     best, best_lit = None, -1.0
     for _ in range(cfg.light_tries):
-        light = sample_light(rng, scene)
+        light = sample_light(rng, bounds)
         lit = probe.lit(camera, light.position)
         if lit >= cfg.min_lit:
             return light
@@ -192,12 +194,13 @@ def sample_view(
 ) -> View:
     """View `index` of `scene`: a recipe camera if the scene has some, else a sampled one."""
     rng = view_rng(seed, scene.name, index)
+    bounds = scene.bounds  # all vertices' min and max: once per view, not once per try
     tries = 0
     if scene.cameras:
         c = scene.cameras[index % len(scene.cameras)]
         camera = Camera(look_at(c.origin, c.target, c.up), c.fov, cfg.width, cfg.height)
     else:
-        box = camera_box(scene)
+        box = camera_box(bounds)
         while True:
             tries += 1
             if tries > cfg.max_tries:
@@ -216,5 +219,5 @@ def sample_view(
             if coverage >= cfg.min_coverage and backface <= cfg.max_backface:
                 break
     materials = [view_material(o, rng, cfg) for o in scene.objects]
-    light = scene.light or light_for(rng, scene, camera, cfg, probe)
+    light = scene.light or light_for(rng, bounds, camera, cfg, probe)
     return View(scene.name, index, camera, light, materials, int(rng.integers(2**31)), tries)

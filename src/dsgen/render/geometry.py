@@ -77,6 +77,7 @@ class RenderScene:
                 moved = rest[k].reshape(-1, 3) + np.asarray(offset, np.float32)
                 params[key] = mi.Float(moved.ravel())
             params.update()
+            self.probe.forget()
             origins = self.rest_origins.copy()
             for k, offset in offsets.items():
                 origins[k] += offset
@@ -89,6 +90,7 @@ class RenderScene:
                 params[self._keys[k]] = mi.Float(positions)
             if rest:
                 params.update()
+                self.probe.forget()
 
     def object_index(self, si: mi.SurfaceInteraction3f) -> mi.UInt32:
         """The dsgen object index of each hit (0 where nothing was hit; mask those)."""
@@ -101,8 +103,13 @@ class RayProbe:
     def __init__(self, mi_scene: mi.Scene, size: int = 32):
         self.mi_scene = mi_scene
         self.size = size
+        self._last: tuple[Camera, mi.Ray3f, mi.SurfaceInteraction3f] | None = None
 
     def _cast(self, camera: Camera) -> tuple[mi.Ray3f, mi.SurfaceInteraction3f]:
+        """The probe's rays and hits for `camera`; the last camera's are kept, since a view's
+        coverage test and all its light tries probe the same camera."""
+        if self._last is not None and self._last[0] is camera:
+            return self._last[1:]
         small = Camera(
             camera.to_world,
             camera.fov_deg,
@@ -110,7 +117,14 @@ class RayProbe:
             max(1, self.size * camera.height // camera.width),
         )
         ray = pixel_centre_rays(small)
-        return ray, self.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
+        si = self.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)
+        dr.eval(ray, si)  # traced once here, not again inside each later probe's kernel
+        self._last = (camera, ray, si)
+        return ray, si
+
+    def forget(self) -> None:
+        """Drop the kept cast: the scene's geometry moved."""
+        self._last = None
 
     def view(self, camera: Camera) -> tuple[float, float]:
         ray, si = self._cast(camera)
