@@ -193,26 +193,42 @@ def test_train_checkpoints_on_sigterm_and_resumes_from_that_step(want, tmp_path)
     assert rows[-1]["step"] == 400
 
 
-@pytest.mark.parametrize(
-    "executor", [("--workers", "2"), ("--executor", "ray")], ids=["workers", "ray"]
-)
-def test_sigterm_to_the_driver_stops_its_workers_and_the_rerun_completes(want, tmp_path, executor):
-    """SIGTERM to the driver alone: `--workers 2` forwards it to the workers; `--executor ray`
-    keeps dsgen's handler (ray.init's own exited with code 15 and a stack dump) and ends its Ray
-    session (cancelling its tasks crashed Ray in 1 of 5 runs, exit code 1). Either way the line and
-    exit code are a local render's, and the rerun ends with the uninterrupted bytes."""
+STOPS = {
+    "workers": (("--workers", "2"), signal.SIGTERM, False),
+    "ray": (("--executor", "ray"), signal.SIGTERM, False),
+    "workers-ctrl-c": (("--workers", "2"), signal.SIGINT, True),
+    "workers-slurm": (("--workers", "2"), signal.SIGTERM, True),
+}
+"""How a render is stopped: (its executor, the signal, whether every process of its group gets
+it: Ctrl-C signals the terminal's foreground group, Slurm every process of the job step)."""
+
+
+@pytest.mark.parametrize("stop", STOPS.values(), ids=STOPS.keys())
+def test_a_stopped_render_stops_its_workers_and_the_rerun_completes(want, tmp_path, stop):
+    """SIGTERM to the driver alone: `--workers 2` forwards it to the workers (this once hung a
+    fresh-clone CI run for good: a worker stopped inside ProcessPoolExecutor's shared result
+    queue had left its lock held); `--executor ray` keeps dsgen's handler (ray.init's own
+    exited with code 15 and a stack dump) and ends its Ray session (cancelling its tasks crashed
+    Ray in 1 of 5 runs, exit code 1). Ctrl-C and Slurm's SIGTERM reach the workers too. Each way
+    the line and exit code are a local render's, and the rerun ends with the uninterrupted
+    bytes."""
+    executor, sig, group = stop
     if "ray" in executor:
         pytest.importorskip("ray")
     out = tmp_path / "w"
-    p = dsgen(*RENDER[:-1], "1", *executor, "--out", out)  # six one-view shards
+    p = dsgen(*RENDER[:-1], "1", *executor, "--out", out, start_new_session=True)  # 6 shards
     for line in p.stderr:
         if " 1/6 views" in line:
-            p.send_signal(signal.SIGTERM)
+            if group:
+                os.killpg(p.pid, sig)
+            else:
+                p.send_signal(sig)
             break
     _, err = p.communicate(timeout=600)
-    assert p.returncode == 143, err
+    name = signal.Signals(sig).name
+    assert p.returncode == {"SIGTERM": 143, "SIGINT": 130}[name], err
     last = err.strip().splitlines()[-1]
-    assert "dsgen: stopped by SIGTERM: " in last and "resume with: dsgen render" in last
+    assert f"dsgen: stopped by {name}: " in last and "resume with: dsgen render" in last
     assert len(list((out / "train").glob("*.tar"))) < 6  # interrupted for real
     command = shlex.split(last.split("resume with: ", 1)[1])
     again = run(*command[1:])

@@ -8,11 +8,13 @@ twice, or dies midway never corrupts or duplicates a shard.
 from __future__ import annotations
 
 import os
-import queue
 import signal
+import time
+import traceback
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
+from multiprocessing.connection import Connection
+from multiprocessing.connection import wait as ready
 from pathlib import Path
 
 from dsgen import stopping
@@ -44,20 +46,20 @@ def local_renderer(job: Job, variant: str | None, threads: int):
 
 
 def run_task(
-    job: Job, out: str, task: Task, variant: str | None, threads: int, ticks=None
+    job: Job, out: str, task: Task, variant: str | None, threads: int, tick: Tick | None = None
 ) -> tuple[int, float, str]:
     """Render one task (a process or Ray worker's entry point): (views rendered, render seconds,
-    variant, views kept from a stopped run)."""
+    variant, views kept from a stopped run); `tick` hears of each view as it is done."""
     renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
     kept = []
 
     def on_kept(n: int) -> None:
         kept.append(n)
-        if ticks is not None:
-            ticks.put((n, True))
+        if tick is not None:
+            tick(n, True)
 
-    on_view = (lambda: ticks.put((1, False))) if ticks is not None else lambda: None
+    on_view = (lambda: tick(1, False)) if tick is not None else lambda: None
     rendered = renderer.run_task(Path(out), task, on_view, on_kept)
     return rendered, renderer.render_seconds - before, renderer.variant, sum(kept)
 
@@ -73,55 +75,109 @@ def in_process(
     return renderer.render_seconds - before, {renderer.variant}
 
 
-_ticks = None
+GRACE_S = 30.0
+"""How long stopped workers get to close their shards' temporaries before they are killed (a
+killed one leaves its temporary resumable too; Slurm's default grace before SIGKILL is 30 s)."""
 
 
-def _set_ticks(ticks) -> None:
-    """Worker initialiser: the queue that views done are reported on."""
-    global _ticks
-    _ticks = ticks
+class WorkerError(RuntimeError):
+    """A worker process failed or ended without a result: what it said, or its exit code."""
 
 
-def _pool_task(job: Job, out: str, task: Task, variant: str | None, threads: int):
-    return run_task(job, out, task, variant, threads, _ticks)
+def _worker(conn: Connection, job: Job, out: str, variant, threads: int) -> None:
+    """A render process: tasks come on `conn` (None: no more), and each view's tick, then the
+    task's result or the exception that ended it, go back. Only this process writes to its
+    pipe, so a stop that cuts a message short breaks this pipe alone: a result queue shared by
+    all workers (ProcessPoolExecutor's), its lock left held by a worker stopped inside it, once
+    hung a stopped render for good."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the driver, which stops us
+    stopping.install()
+    try:
+        while (task := conn.recv()) is not None:
+            result = run_task(job, out, task, variant, threads, lambda *t: conn.send(("tick", t)))
+            conn.send(("done", result))
+    except BaseException as e:  # a stop or a failure: say which, then end
+        text = traceback.format_exc()
+        try:
+            conn.send(("failed", (e, text)))
+        except Exception:  # an exception that does not pickle: its words
+            conn.send(("failed", (WorkerError(f"{type(e).__name__}: {e}"), text)))
 
 
 def in_processes(
     job: Job, out: Path, variant, tasks: list[Task], workers: int, threads: int, tick: Tick
 ) -> tuple[float, set[str]]:
-    """Run the tasks in `workers` fresh processes (spawned: no inherited renderer state)."""
+    """Run the tasks in `workers` fresh processes (spawned: no inherited renderer state), each
+    given its next task when it finishes one; (render seconds, variants). A worker's exception
+    or death, or a stop here, stops them all (`_stop`) and is raised here."""
     ctx = get_context("spawn")
-    ticks = ctx.Queue()
+    todo, pool = list(tasks), {}
     seconds, variants = 0.0, set()
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_set_ticks, initargs=(ticks,)
-    ) as pool:
-        pending = {pool.submit(_pool_task, job, str(out), t, variant, threads) for t in tasks}
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                _drain(ticks, tick)
-                for f in done:
-                    _, s, v, _ = f.result()  # a worker's exception (or death) stops the render
+    try:
+        for _ in range(min(workers, len(todo))):
+            conn, theirs = ctx.Pipe()
+            process = ctx.Process(
+                target=_worker, args=(theirs, job, str(out), variant, threads), daemon=True
+            )
+            process.start()
+            theirs.close()
+            conn.send(todo.pop(0))
+            pool[conn] = process
+        busy = dict(pool)
+        while busy:
+            for conn in ready(list(busy)):
+                try:
+                    kind, value = conn.recv()
+                except (EOFError, OSError):
+                    busy[conn].join(5)
+                    raise WorkerError(
+                        f"render worker {busy[conn].pid} ended without a result (exit code "
+                        f"{busy[conn].exitcode}); finished shards are kept, rerun to go on"
+                    ) from None
+                if kind == "tick":
+                    tick(*value)
+                elif kind == "failed":
+                    error, text = value
+                    error.__cause__ = WorkerError(f"in render worker {busy[conn].pid}:\n{text}")
+                    raise error
+                else:
+                    _, s, v, _ = value
                     seconds += s
                     variants.add(v)
-        except BaseException:  # stopped (or failed): the workers stop too, keeping their work
-            for f in pending:
-                f.cancel()
-            for process in list(getattr(pool, "_processes", {}).values()):
-                if process.is_alive():
-                    os.kill(process.pid, signal.SIGTERM)
-            raise
-        _drain(ticks, tick)
+                    if todo:
+                        conn.send(todo.pop(0))
+                    else:
+                        conn.send(None)
+                        del busy[conn]
+    except BaseException:
+        _stop(pool)
+        raise
+    for conn, process in pool.items():
+        process.join()
+        conn.close()
     return seconds, variants
 
 
-def _drain(ticks, tick: Tick) -> None:
-    while True:
-        try:
-            tick(*ticks.get_nowait())
-        except queue.Empty:
-            return
+def _stop(pool: dict[Connection, object]) -> None:
+    """SIGTERM every live worker (each closes its shard's temporary, resumable), then read their
+    pipes to the end, so that none blocks on a full one, for up to GRACE_S; kill any left."""
+    for process in pool.values():
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + GRACE_S
+    open_ = list(pool)
+    while open_ and time.monotonic() < deadline:
+        for conn in ready(open_, max(0.0, deadline - time.monotonic())):
+            try:
+                conn.recv()
+            except Exception:  # EOF, or a message the stop cut short: this worker is done
+                open_.remove(conn)
+    for conn, process in pool.items():
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
+        conn.close()
 
 
 def on_ray(
