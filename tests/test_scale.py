@@ -221,3 +221,21 @@ def test_augment_on_ray_equals_local(recipe, sequential, tmp_path):
         ray.shutdown()
     assert meta["samples"]["train"] + meta["samples"]["val"] == 6 * VIEWS
     assert shards(tmp_path / "ray") == shards(tmp_path / "local")
+
+
+def test_a_worker_exception_stops_the_workers_and_is_raised_by_the_driver(recipe, tmp_path, mi):
+    """A task that fails in a worker (its scene is not in the job: a KeyError there) comes back
+    as that exception, with the worker's traceback as its cause; the other worker is stopped
+    and no process is left behind."""
+    import multiprocessing
+
+    from dsgen.pipeline import executors
+    from dsgen.pipeline.plan import Task, resolve
+
+    job = resolve(tiny(recipe, "ao", views=4, shard_size=1))
+    bad = Task("train", "nowhere", 0, 1, job.cfg.spp)
+    with pytest.raises(KeyError) as failed:
+        executors.in_processes(job, tmp_path, None, [bad, *job.tasks], 2, 1, lambda n, k: None)
+    cause = str(failed.value.__cause__)
+    assert "in render worker" in cause and "'nowhere'" in cause and "Traceback" in cause
+    assert multiprocessing.active_children() == []
