@@ -36,6 +36,25 @@ def best_of(fn, repeat: int = 5) -> float:
     return min(times)
 
 
+def courtyard_view(size: int = 256, textures: int = 8):
+    """(render scene, view 0, its material table, its attributes) of courtyard, with the first
+    `textures` procedural textures: the view bench_rays and bench_versions time (calls every
+    tree since 37efc90^ has, so that bench_versions' older worker can run it too)."""
+    from dsgen.render.attributes import render_attributes
+    from dsgen.render.geometry import RenderScene
+    from dsgen.render.materials import MaterialTable, TexturePool
+    from dsgen.scene import recipe
+    from dsgen.scene import textures as pool
+    from dsgen.views import SurfaceSampler, ViewConfig, sample_view
+
+    scene = recipe.load(recipe.builtin_recipes()[SCENE])
+    rs = RenderScene(scene)
+    config = ViewConfig(width=size, height=size, textures=textures)
+    view = sample_view(scene, 0, 0, config, rs.probe, SurfaceSampler(scene))
+    table = MaterialTable(view.materials, rs.origins, TexturePool(pool.procedural_pool(textures)))
+    return rs, view, table, render_attributes(rs, view.camera, view.light, table)
+
+
 def header(title: str) -> None:
     import drjit as dr
     import mitsuba as mi

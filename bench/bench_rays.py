@@ -17,7 +17,7 @@ takes beyond that is its own arithmetic (MIS weights, BRDF values).
 from __future__ import annotations
 
 import numpy as np
-from bench_ao import best_of, header
+from bench_ao import best_of, courtyard_view, header
 
 from dsgen import backend
 
@@ -37,23 +37,13 @@ def main() -> None:
     from dsgen.effects.gi import GIParams
     from dsgen.effects.ibl import IBLParams
     from dsgen.render import jit
-    from dsgen.render.attributes import render_attributes
     from dsgen.render.environment import Environment
     from dsgen.render.estimate import estimate
-    from dsgen.render.geometry import RenderScene
-    from dsgen.render.materials import MaterialTable, TexturePool, view_materials
+    from dsgen.render.materials import view_materials
     from dsgen.render.shading import Radiance, first_hit, phong_sample, shading_normal
-    from dsgen.scene import recipe, textures
-    from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
     header("bench_rays: references vs raw casting of their unique rays, courtyard 256 x 256")
-    scene = recipe.load(recipe.builtin_recipes()["courtyard"])
-    rs = RenderScene(scene)
-    pool = textures.procedural_pool(8)
-    config = ViewConfig(width=256, height=256, textures=8)
-    view = sample_view(scene, 0, 0, config, rs.probe, SurfaceSampler(scene))
-    table = MaterialTable(view.materials, rs.origins, TexturePool(pool))
-    attrs = render_attributes(rs, view.camera, view.light, table)
+    rs, view, table, attrs = courtyard_view()
     light = mi.Point3f(*view.light.position)
 
     env = {"do": Environment.from_name(DOParams().envmap)}

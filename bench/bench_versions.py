@@ -33,24 +33,15 @@ SPP = {"ao": 64, "do": 256, "gi": 256, "ibl": 256, "mb": 256, "dof": 256, "aa": 
 def worker(effects: list[str]) -> None:
     """Render each effect once to compile it, say "ready", then time one view per stdin line."""
     import numpy as np
+    from bench_ao import courtyard_view
 
     from dsgen import backend
 
     backend.variant()
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import ViewContext, make_params
-    from dsgen.render.attributes import render_attributes
-    from dsgen.render.geometry import RenderScene
-    from dsgen.render.materials import MaterialTable, TexturePool
-    from dsgen.scene import recipe, textures
-    from dsgen.views import SurfaceSampler, ViewConfig, sample_view
 
-    scene = recipe.load(recipe.builtin_recipes()["courtyard"])
-    rs = RenderScene(scene)
-    config = ViewConfig(width=256, height=256, textures=8)
-    view = sample_view(scene, 0, 0, config, rs.probe, SurfaceSampler(scene))
-    table = MaterialTable(view.materials, rs.origins, TexturePool(textures.procedural_pool(8)))
-    attrs = render_attributes(rs, view.camera, view.light, table)
+    rs, view, table, attrs = courtyard_view()
     calls = {}
     for name in effects:
         spec = EFFECTS[name]

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from multiprocessing import get_context
 from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as ready
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from dsgen import stopping
@@ -53,14 +54,13 @@ def run_task(
     renderer = local_renderer(job, variant, threads)
     before = renderer.render_seconds
     kept = []
+    tick = tick or (lambda views, kept: None)
 
     def on_kept(n: int) -> None:
         kept.append(n)
-        if tick is not None:
-            tick(n, True)
+        tick(n, True)
 
-    on_view = (lambda: tick(1, False)) if tick is not None else lambda: None
-    rendered = renderer.run_task(Path(out), task, on_view, on_kept)
+    rendered = renderer.run_task(Path(out), task, lambda: tick(1, False), on_kept)
     return rendered, renderer.render_seconds - before, renderer.variant, sum(kept)
 
 
@@ -126,29 +126,16 @@ def in_processes(
         busy = dict(pool)
         while busy:
             for conn in ready(list(busy)):
-                try:
-                    kind, value = conn.recv()
-                except (EOFError, OSError):
-                    busy[conn].join(5)
-                    raise WorkerError(
-                        f"render worker {busy[conn].pid} ended without a result (exit code "
-                        f"{busy[conn].exitcode}); finished shards are kept, rerun to go on"
-                    ) from None
+                kind, value = _receive(conn, busy[conn])
                 if kind == "tick":
                     tick(*value)
-                elif kind == "failed":
-                    error, text = value
-                    error.__cause__ = WorkerError(f"in render worker {busy[conn].pid}:\n{text}")
-                    raise error
-                else:
-                    _, s, v, _ = value
-                    seconds += s
-                    variants.add(v)
-                    if todo:
-                        conn.send(todo.pop(0))
-                    else:
-                        conn.send(None)
-                        del busy[conn]
+                    continue
+                _, s, v, _ = value
+                seconds += s
+                variants.add(v)
+                if not todo:
+                    del busy[conn]
+                conn.send(todo.pop(0) if todo else None)
     except BaseException:
         _stop(pool)
         raise
@@ -158,7 +145,25 @@ def in_processes(
     return seconds, variants
 
 
-def _stop(pool: dict[Connection, object]) -> None:
+def _receive(conn: Connection, process: BaseProcess) -> tuple[str, tuple]:
+    """A worker's next message, ("tick", (views, kept)) or ("done", result); its exception,
+    its traceback as the cause, where it failed; WorkerError where it died without a word."""
+    try:
+        kind, value = conn.recv()
+    except (EOFError, OSError):
+        process.join(5)
+        raise WorkerError(
+            f"render worker {process.pid} ended without a result (exit code "
+            f"{process.exitcode}); finished shards are kept, rerun to go on"
+        ) from None
+    if kind == "failed":
+        error, text = value
+        error.__cause__ = WorkerError(f"in render worker {process.pid}:\n{text}")
+        raise error
+    return kind, value
+
+
+def _stop(pool: dict[Connection, BaseProcess]) -> None:
     """SIGTERM every live worker (each closes its shard's temporary, resumable), then read their
     pipes to the end, so that none blocks on a full one, for up to GRACE_S; kill any left."""
     for process in pool.values():
