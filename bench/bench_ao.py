@@ -109,7 +109,7 @@ def main() -> None:
     def raw():
         sampler.seed(0, n)
         lane = dr.arange(mi.UInt32, n)
-        ray = sample_rays(view.camera, lane // spp, lane % spp, spp, sampler, None, "centre")
+        ray = sample_rays(view.camera, lane // spp, sampler, None, False)
         si = rs.mi_scene.ray_intersect(ray, mi.RayFlags.All, True)  # coherent, as dsgen_ao
         local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
         occ = si.spawn_ray(mi.Frame3f(si.sh_frame.n).to_world(local))

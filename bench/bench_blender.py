@@ -8,7 +8,9 @@ and no bounces, so that the frame is the AO pass's work. Blender's time is the f
 `bpy.ops.render.render()` calls after a warm-up, with persistent data (the BVH kept, as for a
 sequence of views), timed inside Blender; dsgen's is the fastest of 5 views (attribute pass +
 AO reference, what `dsgen render` does per view before storing it). The two AO images' means
-over the pixels both see are printed as a check that both render the same frame.
+over the pixels both see are printed as a check that both render the same frame. Then the
+same at equal noise: each renderer's RMSE against its own 4096-spp frame, Cycles at 64 spp and
+dsgen at 8 to 64 spp, and the time ratio at the fewest dsgen spp that reach Cycles' error.
 """
 
 from __future__ import annotations
@@ -26,6 +28,10 @@ from bench_ao import best_of, header
 from dsgen import backend
 
 SIZE, SPP, DISTANCE = 256, 64, 1.0
+CONVERGED = 4096
+"""spp of each renderer's converged frame: each error is against its own renderer's."""
+DSGEN_SPPS = (8, 16, 32, 64)
+"""dsgen's spp for the error-and-time table, to find where it meets Cycles' 64-spp error."""
 SCENE = "courtyard"
 
 BLENDER_SCRIPT = """
@@ -72,7 +78,13 @@ for _ in range(3):
     t = time.perf_counter()
     bpy.ops.render.render()
     times.append(time.perf_counter() - t)
-print("DSGEN_BLENDER " + json.dumps({"seconds": min(times), "version": bpy.app.version_string}))
+cy.samples = job["converged_spp"]  # Cycles' own converged frame, for its error
+scene.render.filepath = job["converged_exr"]
+bpy.ops.render.render(write_still=True)
+pattern = getattr(cy, "sampling_pattern", "?")
+print("DSGEN_BLENDER " + json.dumps(
+    {"seconds": min(times), "version": bpy.app.version_string, "pattern": pattern}
+))
 """
 
 
@@ -94,8 +106,9 @@ def write_obj(path: Path, scene) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def blender_ao(blender: str, view, scene, folder: Path) -> tuple[float, str, np.ndarray]:
-    """(seconds per frame, Blender's version, (H, W) AO pass) of Cycles on dsgen's view."""
+def blender_ao(blender: str, view, scene, folder: Path):
+    """(seconds per frame, Blender's version and sampling pattern, (H, W) AO pass at SPP and at
+    CONVERGED spp) of Cycles on dsgen's view."""
     import drjit as dr
     import OpenEXR
 
@@ -104,6 +117,8 @@ def blender_ao(blender: str, view, scene, folder: Path) -> tuple[float, str, np.
     job = {
         "obj": str(folder / "scene.obj"),
         "exr": str(folder / "ao.exr"),
+        "converged_exr": str(folder / "converged.exr"),
+        "converged_spp": CONVERGED,
         "matrix": (view.camera.to_world @ flip).tolist(),
         "fov_rad": float(np.radians(view.camera.fov_deg)),
         "size": SIZE,
@@ -115,14 +130,18 @@ def blender_ao(blender: str, view, scene, folder: Path) -> tuple[float, str, np.
     (folder / "ao.py").write_text(BLENDER_SCRIPT)
     script, args = str(folder / "ao.py"), str(folder / "job.json")
     command = [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", script]
-    done = subprocess.run([*command, "--", args], capture_output=True, text=True, timeout=1800)
+    done = subprocess.run([*command, "--", args], capture_output=True, text=True, timeout=3600)
     line = next((s for s in done.stdout.splitlines() if s.startswith("DSGEN_BLENDER ")), None)
     if done.returncode != 0 or line is None:
         sys.exit(f"bench_blender: Blender failed:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
     result = json.loads(line.split(" ", 1)[1])
-    with OpenEXR.File(job["exr"]) as exr:
-        ao = next(c for name, c in exr.channels().items() if name.endswith(".AO"))
-        return result["seconds"], result["version"], np.asarray(ao.pixels)[..., 0]
+    frames = []
+    for path in (job["exr"], job["converged_exr"]):
+        with OpenEXR.File(path) as exr:
+            ao = next(c for name, c in exr.channels().items() if name.endswith(".AO"))
+            frames.append(np.asarray(ao.pixels)[..., 0])
+    label = f"{result['version']}, sampling pattern {result['pattern']}"
+    return result["seconds"], label, frames[0], frames[1]
 
 
 def main() -> None:
@@ -148,15 +167,15 @@ def main() -> None:
     table = MaterialTable(view.materials, rs.origins, pool, rs.assets)
     render_ao = make_renderer(AOParams(radius=DISTANCE))
 
-    def dsgen_view():
+    def dsgen_view(spp=SPP):
         attrs = render_attributes(rs, view.camera, view.light, table)
-        ctx = ViewContext(rs, view, table, attrs, SPP, np.random.default_rng(0))
+        ctx = ViewContext(rs, view, table, attrs, spp, np.random.default_rng(0))
         return attrs, render_ao(ctx)
 
     t_dsgen = best_of(dsgen_view)
     attrs, out = dsgen_view()
     with tempfile.TemporaryDirectory() as tmp:
-        t_blender, version, ao_blender = blender_ao(blender, view, scene, Path(tmp))
+        t_blender, version, ao_blender, converged = blender_ao(blender, view, scene, Path(tmp))
     seen = attrs["mask"][..., 0] > 0
     ours = out.reference[..., 0]
     print(f"# blender {version}, Cycles on the CPU, {SPP} spp, AO distance {DISTANCE} m")
@@ -168,6 +187,30 @@ def main() -> None:
     print(f"ratio dsgen views/s / Blender frames/s       {t_blender / t_dsgen:8.2f}")
     dsgen_mean, blender_mean = ours[seen].mean(), ao_blender[seen].mean()
     print(f"mean AO over surface pixels: dsgen {dsgen_mean:.4f}, Blender {blender_mean:.4f}")
+    equal_noise(dsgen_view, seen, t_blender, rmse(ao_blender, converged, seen))
+
+
+def rmse(image: np.ndarray, truth: np.ndarray, seen: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((image[seen] - truth[seen]) ** 2)))
+
+
+def equal_noise(dsgen_view, seen: np.ndarray, t_blender: float, blender_error: float) -> None:
+    """dsgen's error (against its own CONVERGED-spp frame) and seconds per view at DSGEN_SPPS,
+    beside Cycles' error at SPP, and the time ratio at the fewest spp that reach Cycles' error."""
+    truth = dsgen_view(CONVERGED)[1].reference[..., 0]
+    print(f"## equal noise: RMSE over surface pixels against each renderer's {CONVERGED} spp")
+    print(f"Blender Cycles, {SPP} spp: RMSE {blender_error:.4f}, {t_blender:.3f} s")
+    met = None
+    for spp in DSGEN_SPPS:
+        error = rmse(dsgen_view(spp)[1].reference[..., 0], truth, seen)
+        seconds = best_of(lambda s=spp: dsgen_view(s))
+        print(f"dsgen, {spp:>3} spp: RMSE {error:.4f}, {seconds:.3f} s a view")
+        if met is None and error <= blender_error:
+            met = (spp, seconds)
+    if met is None:
+        print(f"dsgen does not reach Cycles' {SPP}-spp error at {DSGEN_SPPS[-1]} spp")
+    else:
+        print(f"at equal noise (dsgen {met[0]} spp, Cycles {SPP}): {t_blender / met[1]:.2f}x")
 
 
 if __name__ == "__main__":

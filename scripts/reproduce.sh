@@ -18,7 +18,7 @@ quick)  # 10 train scenes x 8 views at 128 px, 300 steps
     train=(--steps 300 --batch-size 8)
     ;;
 cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; the default recipe
-    render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 512)
+    render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
     train=(--steps 64000 --batch-size 8)
     ;;
 paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)

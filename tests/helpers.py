@@ -33,7 +33,9 @@ def open_plane() -> Scene:
     return Scene("plane", "train", [box((400, 1, 400), (0, -0.5, 0), "floor")])
 
 
-def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0, pool=None):
+def view_context(
+    scene: Scene, camera, light, materials, spp: int, seed: int = 0, pool=None, sampler="sobol"
+):
     """A ViewContext for one hand-made view: what the worker hands an effect's renderer."""
     from types import SimpleNamespace
 
@@ -47,7 +49,7 @@ def view_context(scene: Scene, camera, light, materials, spp: int, seed: int = 0
     table = MaterialTable(materials, rs.origins, textures, rs.assets)
     attributes = render_attributes(rs, camera, light, table)
     view = SimpleNamespace(camera=camera, light=light, materials=materials, seed=seed)
-    return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed))
+    return ViewContext(rs, view, table, attributes, spp, np.random.default_rng(seed), sampler)
 
 
 def ground(size: float = 6.0) -> trimesh.Trimesh:

@@ -57,14 +57,17 @@ def test_floor_next_to_wall_matches_closed_form(mi, render_scene, d, weighting):
         assert np.all(est == 1.0)  # the wall is out of reach: exactly unoccluded
 
 
-def ao_reference(scene, cam: Camera, spp: int, seed: int = 0, **params) -> np.ndarray:
+def ao_reference(
+    scene, cam: Camera, spp: int, seed: int = 0, sampler: str = "sobol", **params
+) -> np.ndarray:
     """The AO effect's reference for one camera, as `dsgen render` computes it."""
     from dsgen.effects.ao import AOParams, make_renderer
     from dsgen.effects.base import ViewContext
     from dsgen.render.geometry import RenderScene
 
     view = SimpleNamespace(camera=cam, seed=seed)
-    ctx = ViewContext(RenderScene(scene), view, None, {}, spp, np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    ctx = ViewContext(RenderScene(scene), view, None, {}, spp, rng, sampler)
     return make_renderer(AOParams(**params))(ctx).reference[..., 0]
 
 
@@ -81,9 +84,11 @@ def test_radius_limits_occlusion(mi, render_scene):
     assert far.mean() < ao_closed_form(0.5, 5.0, "cosine") + 0.03
 
 
-def test_error_falls_like_one_over_sqrt_spp(mi):
+@pytest.mark.parametrize("sampler", ["independent", "sobol"])
+def test_error_falls_like_one_over_sqrt_spp_or_faster(mi, sampler):
     """Per-pixel RMSE against the closed form at each pixel centre, at 4 and 64 spp: the ratio
-    is sqrt(16) = 4."""
+    is sqrt(16) = 4 for white noise, more than 8 for the sobol sampler (a 2D net converges
+    faster than 1 / sqrt(spp)), whose mean at 1024 spp is the closed form's too."""
     d_wall, height, n = 1.2, 3.0, 48
     # Straight down at the floor; image columns run along +x, towards the wall.
     cam = Camera(look_at([0, height, 0], [0, 0, 0], up=(0, 0, -1)), 40.0, n, n)
@@ -92,10 +97,14 @@ def test_error_falls_like_one_over_sqrt_spp(mi):
     expected = np.array([ao_closed_form(d_wall - xi, 1.0, "cosine") for xi in x])[None, :]
     rmse = {}
     for spp in (4, 64):
-        img = ao_reference(floor_and_wall(d_wall), cam, spp, seed=7)
+        img = ao_reference(floor_and_wall(d_wall), cam, spp, seed=7, sampler=sampler)
         rmse[spp] = np.sqrt(np.mean((img - expected) ** 2))
-    assert 3.5 < rmse[4] / rmse[64] < 4.5, rmse
-    assert abs(np.mean(ao_reference(floor_and_wall(d_wall), cam, 1024) - expected)) < 2e-3
+    if sampler == "independent":
+        assert 3.5 < rmse[4] / rmse[64] < 4.5, rmse
+    else:
+        assert rmse[4] / rmse[64] > 8, rmse
+    mean = ao_reference(floor_and_wall(d_wall), cam, 1024, sampler=sampler)
+    assert abs(np.mean(mean - expected)) < 2e-3
 
 
 def test_reference_is_deterministic_and_seeded(mi):

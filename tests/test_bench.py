@@ -7,9 +7,9 @@ from pathlib import Path
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 
-def run(*args: str) -> subprocess.CompletedProcess:
+def run(*args: str, script: str = "bench_versions.py") -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, str(BENCH / "bench_versions.py"), *args],
+        [sys.executable, str(BENCH / script), *args],
         capture_output=True,
         text=True,
         timeout=120,
@@ -31,3 +31,16 @@ def test_bench_versions_skips_a_revision_this_checkout_lacks():
         "# bench_versions: skipped, no git checkout here holds "
         "0000000000000000000000000000000000000000"
     )
+
+
+def test_bench_sampler_refuses_an_unknown_effect_or_a_tiny_size_in_one_line():
+    """Before any render: one line naming the value, exit 2, no results written."""
+    results = BENCH / "results"
+    before = {p: p.read_bytes() for p in results.glob("sampler.*")} if results.is_dir() else {}
+    for args, bad in ((("--effects", "ao,fog"), "fog"), (("--size", "4"), "--size")):
+        got = run(*args, script="bench_sampler.py")
+        assert got.returncode == 2 and got.stdout == ""
+        (line,) = got.stderr.splitlines()
+        assert bad in line and "expected" in line
+    after = {p: p.read_bytes() for p in results.glob("sampler.*")} if results.is_dir() else {}
+    assert after == before

@@ -15,7 +15,7 @@ import trimesh
 from rich.markup import escape
 from typer.testing import CliRunner
 
-from dsgen import sample
+from dsgen import augment, sample
 from dsgen.cli import app
 from dsgen.storage.shards import read_samples
 
@@ -188,6 +188,85 @@ def test_val_references_at_their_own_spp_and_old_renders_resume(recipes, tmp_pat
     assert "--val-spp" not in result.output
 
 
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--effect", "sss"], "--noise: effect 'sss' has a deterministic reference"),
+        (["--effect", "mb"], "--noise: effect 'mb' has a deterministic reference"),
+        (["--spp", "6"], "--noise: spp 6 does not split into 4 replicates"),
+        (["--test-spp", "10"], "--noise: spp 10 does not split into 4 replicates"),
+        (["--effect", "aa", "--param", "factor=3"], "--noise: spp 9 does not split"),
+    ],
+)
+def test_noise_an_effect_or_spp_cannot_support_fails_with_one_line(
+    recipes, tmp_path, args, message
+):
+    """Before anything is written: no folder made, one line, exit 2."""
+    result = render(tmp_path / "o", recipes, "--noise", *args)
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "expected" in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_noise_is_stored_recorded_and_survives_augment(recipes, tmp_path, mi):
+    """`--noise`: every ref.exr holds the stderr layer (non-negative, 0 where every sample
+    agrees: the sky), each json its sampler, replicates and noise summary, dataset.json the
+    sampler and each split's relative noise, which `dsgen stats` prints; augment rotates the
+    layer with the reference and verify passes both."""
+    from dsgen.sample import decode, decode_stderr
+
+    out = tmp_path / "noisy"
+    result = render(out, recipes, "--noise")
+    assert result.exit_code == 0, result.output
+    meta = json.loads((out / "dataset.json").read_text())
+    assert meta["sampler"] == "sobol" and set(meta["noise"]) == {"train", "test"}
+    assert all(0 < v < 1 for v in meta["noise"].values()), meta["noise"]
+    for members in members_by_key(out).values():
+        _, reference, info = decode(members)
+        stderr = decode_stderr(members, info)
+        assert info["sampler"] == "sobol" and info["noise_replicates"] == 4
+        assert stderr.shape == reference.shape and (stderr >= 0).all()
+        assert info["reference_noise"]["pixels"] > 0
+    stats = run("stats", str(out))
+    assert stats.exit_code == 0, stats.output
+    (first,) = [line for line in stats.output.splitlines() if line.startswith("sampler ")]
+    assert first.startswith("sampler sobol;") and f"train {meta['noise']['train']:.4f}" in first
+    assert "stderr.Y" in stats.output
+    assert run("augment", str(out)).exit_code == 0
+    samples = members_by_key(out)
+    turned = [
+        m for m in samples.values() if json.loads(m["json"])["augmentation"]["transform"] == "rot90"
+    ]
+    assert turned
+    for members in turned:
+        info = json.loads(members["json"])
+        base = samples[info["source"]]
+        np.testing.assert_array_equal(
+            decode_stderr(members, info),
+            augment.image(decode_stderr(base, json.loads(base["json"])), "rot90"),
+        )
+    assert run("verify", str(out)).exit_code == 0
+
+
+def test_the_sampler_is_recorded_and_old_renders_resume_with_theirs(recipes, tmp_path):
+    """--sampler independent is recorded and gives other bytes than sobol; a render.json from
+    before --sampler (white noise) resumes only with --sampler independent, and says so."""
+    white, sobol = tmp_path / "white", tmp_path / "sobol"
+    assert render(white, recipes, "--sampler", "independent").exit_code == 0
+    assert render(sobol, recipes).exit_code == 0
+    assert json.loads((white / "dataset.json").read_text())["sampler"] == "independent"
+    key, members = next(iter(members_by_key(white).items()))
+    assert json.loads(members["json"])["sampler"] == "independent"
+    assert members["ref.exr"] != members_by_key(sobol)[key]["ref.exr"]
+    cfg = json.loads((white / "render.json").read_text())
+    del cfg["sampler"], cfg["noise"]
+    (white / "render.json").write_text(json.dumps(cfg))
+    result = render(white, recipes)
+    assert result.exit_code == 2 and "differs in: sampler" in result.output
+    assert render(white, recipes, "--sampler", "independent").exit_code == 0
+
+
 def snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
@@ -217,6 +296,11 @@ def snapshot(folder: Path) -> dict[str, bytes]:
         (["--threads", "-2"], "--threads must be >= 0 (0: all cores), got -2"),
         (["--workers", "0"], "--workers must be >= 1, got 0"),
         (["--res", "100000"], "--res 100000: one view needs about"),
+        (
+            ["--sampler", "nope"],
+            "--sampler 'nope' is not a sampler; expected one of: sobol, independent",
+        ),
+        (["--spp", str(2**31 + 1)], f"--spp {2**31 + 1}: expected at most 2^31 samples per pixel"),
     ],
 )
 def test_bad_values_fail_with_one_line(recipes, tmp_path, args, message):

@@ -65,7 +65,7 @@ def per_sample(mi, camera, scene, radiance, spp: int, seed: int) -> np.ndarray:
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(seed, lanes)
     lane = dr.arange(mi.UInt32, lanes)
-    rays = sample_rays(camera, lane // spp, lane % spp, spp, None, None, "centre")
+    rays = sample_rays(camera, lane // spp, None, None, False)
     value = radiance(rays, primary_hit(scene, rays), sampler)
     dr.eval(value)
     total = dr.block_sum(value, spp)
@@ -96,7 +96,7 @@ def test_with_one_sample_a_lane_shared_hits_give_the_per_sample_values(mi, views
     for rs, view, table in views:
         assert view.camera.width * view.camera.height * SPP <= LANES
         radiance = kernel(effect, rs, view, table)
-        shared = estimate(view.camera, rs.mi_scene, radiance, SPP, 7)
+        shared = estimate(view.camera, rs.mi_scene, radiance, SPP, 7, sampler="independent")
         old = per_sample(mi, view.camera, rs.mi_scene, radiance, SPP, 7)
         np.testing.assert_allclose(shared, old, rtol=1e-5, atol=1e-6)
 
@@ -120,7 +120,10 @@ def test_looped_samples_keep_the_mean_and_the_distribution_of_per_sample_rays(
         radiance = kernel(effect, rs, view, table)
         cam, scene = view.camera, rs.mi_scene
         assert -(-module.LANES // (cam.width * cam.height)) < SPP  # several samples a lane
-        a1, a2 = (module.estimate(cam, scene, radiance, SPP, s).mean(-1) for s in (1, 2))
+        a1, a2 = (
+            module.estimate(cam, scene, radiance, SPP, s, sampler="independent").mean(-1)
+            for s in (1, 2)
+        )
         b1, b2 = (per_sample(mi, cam, scene, radiance, SPP, s).mean(-1) for s in (3, 4))
         va, vb = (a1 - a2) ** 2 / 2, (b1 - b2) ** 2 / 2  # variance of one estimate, per pixel
         se = np.sqrt((va.sum() + vb.sum()) / 2) / va.size

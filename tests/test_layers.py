@@ -24,6 +24,7 @@ LAYERS = [
         "dsgen.render.geometry",
         "dsgen.render.materials",
         "dsgen.render.film",
+        "dsgen.render.sampler",
         "dsgen.render.shading",
         "dsgen.render.attributes",
         "dsgen.render.environment",

@@ -63,7 +63,7 @@ def test_phong_sampling_density_matches_its_pdf(mi):
     wo = mi.Vector3f(0.5, 0.0, float(np.sqrt(0.75)))
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(0, k)
-    wi = phong_sample(hit, n, wo, sampler.next_1d(), sampler.next_2d())
+    wi = phong_sample(hit, n, wo, sampler.next_2d())
     # The pdf integrates to 1 over the hemisphere...
     rng = np.random.default_rng(1)
     u = vec(mi, random_dirs(rng, k, np.array([0, 0, 1.0])))
@@ -146,11 +146,12 @@ def sphere_scene() -> Scene:
     return Scene("ball", "train", [SceneObject("ball", s.vertices, s.faces)])
 
 
-def ibl_reference(mi, env_path, mat, spp, seed=0, width=32):
+def ibl_reference(mi, env_path, mat, spp, seed=0, width=32, sampler="sobol"):
     from dsgen.effects.ibl import IBLParams, make_renderer
 
     cam = Camera(look_at([0, 0.8, 3.2], [0, 0, 0]), 45.0, width, width)
-    ctx = view_context(sphere_scene(), cam, PointLight((0, 5, 0), (1, 1, 1)), [mat], spp, seed)
+    light = PointLight((0, 5, 0), (1, 1, 1))
+    ctx = view_context(sphere_scene(), cam, light, [mat], spp, seed, sampler=sampler)
     return make_renderer(IBLParams(envmap=env_path))(ctx).reference, ctx, cam
 
 
@@ -195,54 +196,27 @@ def test_ibl_diffuse_agrees_with_mitsuba_envmap_path_tracer(mi, tmp_path):
     assert np.median(rel) < 0.05
 
 
-def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp(mi, tmp_path):
+def test_ibl_glossy_sphere_converges_like_one_over_sqrt_spp_or_faster(mi, tmp_path):
+    """White noise's error falls as 1 / sqrt(spp); the sobol sampler's faster (both lobes and
+    the map keep its stratification)."""
     glossy = Material((0.2, 0.2, 0.2), (0.7, 0.7, 0.7), 60.0)
     env = smooth_sky(tmp_path)
     truth, ctx, _ = ibl_reference(mi, env, glossy, 4096, seed=99)
     m = ctx.attributes["mask"][..., 0] > 0
-    err = {}
-    for spp in (16, 256):
-        est, _, _ = ibl_reference(mi, env, glossy, spp, seed=7)
-        err[spp] = np.sqrt(np.mean((est[m] - truth[m]) ** 2))
+    err: dict = {}
+    for sampler in ("independent", "sobol"):
+        for spp in (16, 256):
+            est, _, _ = ibl_reference(mi, env, glossy, spp, seed=7, sampler=sampler)
+            err[sampler, spp] = np.sqrt(np.mean((est[m] - truth[m]) ** 2))
     # sqrt(16) = 4, less a little for the noise left in the 4096-spp truth.
-    assert 3.0 < err[16] / err[256] < 4.6, err
-
-
-def pmfs() -> dict[str, np.ndarray]:
-    """Weights an alias table must rebuild: a map with a sun, smooth and spiky ones, ties."""
-    rng = np.random.default_rng(3)
-    sun = rng.gamma(0.5, 1.0, 256 * 512)
-    sun[1000] = 1e4 * sun.sum()
-    return {
-        "sun": sun,
-        "gamma": rng.gamma(0.5, 1.0, 256 * 512),
-        "ramp": np.linspace(0.0, 1.0, 100_000) + 1e-6,
-        "uniform": np.ones(1000),
-        "two values": rng.permutation(np.repeat([0.5, 1.5], 5000)),
-        "near uniform": 1 + 1e-3 * rng.standard_normal(100_000),
-        "spiky": rng.random(100_000) ** 8 + 1e-9,
-    }
-
-
-@pytest.mark.parametrize("name", list(pmfs()))
-def test_alias_table_draws_every_entry_with_its_probability(name):
-    """prob[i] / n + the (1 - prob[k]) / n of every k aliased to i is pmf[i], to 1e-9 of each
-    entry, with every acceptance probability in [0, 1]."""
-    from dsgen.render.environment import alias_table
-
-    pmf = pmfs()[name]
-    pmf = pmf / pmf.sum()
-    n = len(pmf)
-    prob, alias = alias_table(pmf)
-    assert prob.min() >= 0 and prob.max() <= 1 and alias.max() < n
-    rebuilt = prob / n + np.bincount(alias, (1 - prob) / n, minlength=n)
-    np.testing.assert_allclose(rebuilt, pmf, rtol=1e-9)
+    assert 3.0 < err["independent", 16] / err["independent", 256] < 4.6, err
+    assert err["sobol", 16] / err["sobol", 256] > 6, err
 
 
 def test_tables_read_as_packets_start_on_64_byte_boundaries_with_their_bits(mi):
     """`jit.floats` copies any numpy array, at any offset, to a 64-byte boundary bit for bit
-    (alias indices ride as float bits) and keeps it alive; the map's texels and alias entries
-    and the pool's texels are made with it (numpy's 16-byte offset made ibl 1.5x slower)."""
+    (denormals included) and keeps it alive; the map's texels and inverse-CDF tables and the
+    pool's texels are made with it (numpy's 16-byte offset made ibl 1.5x slower)."""
     import gc
 
     from dsgen.render import jit
@@ -262,26 +236,31 @@ def test_tables_read_as_packets_start_on_64_byte_boundaries_with_their_bits(mi):
         np.testing.assert_array_equal(np.array(device).view(np.uint32), np.arange(1000))
     env = Environment(np.random.default_rng(0).random((8, 16, 3), np.float32))
     pool = TexturePool(np.random.default_rng(1).random((2, 4, 4, 3), np.float32))
-    assert start(env.data) == start(env.alias) == start(pool.data) == 0
+    assert start(env.data) == start(env.marginal) == start(env.conditional) == 0
+    assert start(pool.data) == 0
 
 
 def test_environment_sampling_draws_pixels_by_their_pmf_and_reports_its_density(mi):
-    """The alias table draws each map pixel with its probability (chi-square over 2 M draws of
-    a coarse map); the density `sample` returns and `eval_pdf`'s of the same direction are its
-    pixel's solid-angle density, and the radiance at the drawn point is `eval_pdf`'s."""
+    """Inverting the row and column CDFs draws each map pixel with its probability (chi-square
+    over 2 M draws of a coarse map), which bounds the radiance a bilinear lookup inside it can
+    read (no sun fringe at the floor's rate: do's fireflies); the density `sample` returns and
+    `eval_pdf`'s of the same direction are its pixel's solid-angle density, and the radiance at
+    the drawn point is `eval_pdf`'s."""
     import drjit as dr
 
-    from dsgen.render.environment import Environment, alias_table
+    from dsgen.render.environment import Environment
 
     rng = np.random.default_rng(1)
     image = rng.gamma(0.5, 1.0, (8, 16, 3)).astype(np.float32)
     image[2, 5] = 400.0  # a sun
     env = Environment(image)
     pmf = np.array(env.pmf, np.float64)
-    prob, alias = alias_table(pmf)
     n = len(pmf)
-    rebuilt = prob / n + np.bincount(alias, (1 - prob) / n, minlength=n)
-    np.testing.assert_allclose(rebuilt, pmf, atol=1e-12)
+    # The 3 x 3 pixels around the sun can all read it bilinearly: each is drawn as often per
+    # solid angle as the sun's own pixel (from its own texel, at the floor's rate: fireflies).
+    per_solid_angle = pmf.reshape(8, 16) / np.sin((np.arange(8) + 0.5) / 8 * np.pi)[:, None]
+    around = per_solid_angle[1:4, 4:7]
+    np.testing.assert_allclose(around, per_solid_angle[2, 5], rtol=1e-6)
     draws = 1 << 21
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(0, draws)

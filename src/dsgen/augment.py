@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.schema import ATTRIBUTES, REFERENCES, STDERR
 from dsgen.storage import exr
 
 # name -> (quarter turns counter-clockwise after an optional left-right flip)
@@ -31,6 +31,9 @@ TRANSFORMS: dict[str, tuple[int, bool]] = {
 }
 PAPER_SIX = ("id", "rot90", "rot180", "rot270", "flip-h", "flip-v")
 ALL_EIGHT = tuple(TRANSFORMS)
+
+STDERR_BY_NAME = {b.name: b for b in STDERR.values()}
+"""The reference's standard-error layer by buffer name (its frame: a scalar or colour)."""
 
 _ROT = np.array([[0, 1], [-1, 0]])  # one counter-clockwise quarter turn of the picture
 _FLIP = np.array([[-1, 0], [0, 1]])
@@ -112,7 +115,7 @@ def transform_arrays(arrays: dict[str, np.ndarray], name: str) -> dict[str, np.n
     A = world_mirror(name)
     out = {}
     for key, a in arrays.items():
-        frame = (ATTRIBUTES.get(key) or REFERENCES[key]).frame
+        frame = (ATTRIBUTES.get(key) or REFERENCES.get(key) or STDERR_BY_NAME[key]).frame
         if frame == "camera" and a.shape[-1] == 3:
             a = camera_vectors(a, name)
         elif frame == "world" and a.shape[-1] == 3:

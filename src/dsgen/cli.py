@@ -322,11 +322,12 @@ def stats_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path | None, opt("Also write the table as JSON to this file.")] = None,
 ):
-    """Per split and channel: min, mean, max and 1/50/99 % percentiles (surface pixels), and
-    the NaN/Inf count."""
+    """How the references were sampled and their relative noise; per split and channel: min,
+    mean, max and 1/50/99 % percentiles (surface pixels), and the NaN/Inf count."""
     import json
 
     from dsgen.datasets import stats
+    from dsgen.storage import manifest
 
     if out and not out.parent.is_dir():
         raise ValueError(f"--out '{out}': its folder does not exist")
@@ -336,6 +337,14 @@ def stats_cmd(
             out.write_text(json.dumps(table, indent=2))
         except OSError as e:
             raise ValueError(f"--out '{out}': {e.strerror or e}") from e
+    meta = manifest.read(dataset)
+    spp = ", ".join(f"{k} {v}" for k, v in meta["spp"].items())
+    noise = meta.get("noise")
+    typer.echo(
+        f"sampler {meta.get('sampler', 'independent')}; spp {spp}; relative noise (RMS standard "
+        "error / RMS reference, surface pixels): "
+        + (", ".join(f"{k} {v:.4f}" for k, v in noise.items()) if noise else "not stored (--noise)")
+    )
     for split, channels in table.items():
         typer.echo(f"{split}")
         typer.echo(

@@ -12,9 +12,9 @@ from dsgen import augment
 from dsgen.effects import EFFECTS, get_effect
 from dsgen.pipeline import executors
 from dsgen.progress import Bar
-from dsgen.sample import Sample, nonfinite
+from dsgen.sample import Sample, decode_stderr, nonfinite
 from dsgen.sample import decode as decode_sample
-from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS, STDERR
 from dsgen.stopping import Interrupted, Stopped, signal_name
 from dsgen.storage import exr, manifest
 from dsgen.storage.shards import (
@@ -178,6 +178,9 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
     with ShardWriter(Path(target)) as writer:
         for key, members in read_samples(Path(source)):
             arrays, reference, info = decode_sample(members, f"{source}: sample {key!r}")
+            stderr = decode_stderr(members, info)
+            if stderr is not None:
+                arrays = {**arrays, STDERR[ref.name].name: stderr}
             bad = nonfinite({**arrays, ref.name: reference})
             if bad:
                 raise ValueError(
@@ -188,7 +191,8 @@ def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict)
                 a, m = augment.transform({**arrays, ref.name: reference}, info, name)
                 m["source"] = key
                 new_key = key if name == "id" else f"{key}-{name}"
-                sample = Sample(new_key, {b.name: a[b.name] for b in attrs}, a[ref.name], m)
+                error = a.get(STDERR[ref.name].name)
+                sample = Sample(new_key, {b.name: a[b.name] for b in attrs}, a[ref.name], m, error)
                 writer.write(new_key, sample.members(attrs, ref))
                 written += 1
     return written
@@ -242,6 +246,7 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
                     problems.append(f"{key}: attribute channels differ from dataset.json")
                     continue
                 arrays, reference, info = decode_sample(members)
+                stderr = decode_stderr(members, info)
             except Exception as e:  # any decoding failure is damage to report, not to raise
                 problems.append(f"{key}: cannot decode ({e})")
                 continue
@@ -251,6 +256,8 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
                     f"{key}: images are {sorted(shapes)}, dataset.json says {size} (H, W)"
                 )
             problems += [f"{key}: {p}" for p in check_sample(arrays, reference, ref.name)]
+            if stderr is not None and not (np.isfinite(stderr).all() and stderr.min() >= 0):
+                problems.append(f"{key}: stderr is negative or not finite")
             splits_of.setdefault(info.get("source", key), set()).add(split)
     for base, splits in sorted(splits_of.items()):
         if len(splits) > 1:
@@ -348,10 +355,13 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     with Bar("stats", sum(meta["samples"].values()), "samples", show=show_progress) as bar:
         for shard, key, members in iter_samples(ds, meta):
             bar.advance()
-            arrays, reference, _ = decode_sample(members, f"{shard}: sample {key!r}")
+            arrays, reference, info = decode_sample(members, f"{shard}: sample {key!r}")
             split = acc.setdefault(shard.split("/")[0], {})
             mask = arrays["mask"][..., 0] > 0
-            for b in [*attrs, ref]:
+            stderr = decode_stderr(members, info)
+            if stderr is not None:
+                arrays[STDERR[ref.name].name] = stderr
+            for b in [*attrs, ref, *([STDERR[ref.name]] if stderr is not None else [])]:
                 a = reference if b is ref else arrays[b.name]
                 values = a.reshape(-1, b.channels) if b is ref else a[mask]
                 for c, channel in enumerate(b.exr_channels):

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsgen import __version__
-from dsgen.schema import REFERENCES, Buffer, get_attribute
+from dsgen.schema import REFERENCES, STDERR, Buffer, get_attribute
 from dsgen.storage import exr
 from dsgen.storage.shards import DamagedShard
 
@@ -34,6 +34,9 @@ def provenance(
     key: str,
     split: str,
     spp: int,
+    sampler: str,
+    noise: int,
+    reference_noise: dict | None,
     seed: int,
     effect: str,
     effect_params: dict,
@@ -58,6 +61,9 @@ def provenance(
         "effect_params": effect_params,
         "effect_view": effect_view,
         "spp": spp,
+        "sampler": sampler,
+        "noise_replicates": noise,
+        "reference_noise": reference_noise,
         "attributes": [b.name for b in buffers],
         "reference": reference.name,
         "dsgen": __version__,
@@ -73,12 +79,18 @@ class Sample:
     attributes: dict[str, np.ndarray]
     reference: np.ndarray
     meta: dict
+    stderr: np.ndarray | None = None
+    """The reference pixels' standard errors (`--noise`), stored as ref.exr's `stderr` layer."""
 
     def members(self, attrs: list[Buffer], ref: Buffer) -> dict[str, bytes]:
         """Shard members: half-float EXRs and the json."""
+        refs = {ref.name: self.reference}
+        if self.stderr is not None:
+            refs[STDERR[ref.name].name] = self.stderr
+        buffers = [ref] if self.stderr is None else [ref, STDERR[ref.name]]
         return {
             "attrs.exr": exr.encode(attrs, self.attributes),
-            "ref.exr": exr.encode([ref], {ref.name: self.reference}),
+            "ref.exr": exr.encode(buffers, refs),
             "json": json.dumps(self.meta, indent=1, sort_keys=True).encode(),
         }
 
@@ -99,3 +111,28 @@ def decode(
         )
     except (KeyError, TypeError, ValueError, RuntimeError, UnicodeDecodeError) as e:
         raise DamagedShard(f"{where} cannot be decoded ({e}); run `dsgen verify`") from e
+
+
+def noise_summary(reference: np.ndarray, stderr: np.ndarray | None, mask: np.ndarray):
+    """What a sample json records of its reference's noise (None without `--noise`): surface
+    pixels and the mean squared standard error and reference value over them, all channels."""
+    if stderr is None:
+        return None
+    hit = mask[..., 0] > 0
+    return {
+        "pixels": int(hit.sum()),
+        "mean_stderr2": float(np.mean(np.square(stderr[hit], dtype=np.float64)))
+        if hit.any()
+        else 0.0,
+        "mean_reference2": float(np.mean(np.square(reference[hit], dtype=np.float64)))
+        if hit.any()
+        else 0.0,
+    }
+
+
+def decode_stderr(members: dict[str, bytes], meta: dict) -> np.ndarray | None:
+    """The reference's standard errors of a sample rendered with `--noise`, else None."""
+    if not meta.get("noise_replicates"):
+        return None
+    err = STDERR[meta["reference"]]
+    return exr.decode([err], members["ref.exr"])[err.name]

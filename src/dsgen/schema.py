@@ -134,6 +134,29 @@ REFERENCES: dict[str, Buffer] = {
 }  # fmt: skip
 
 
+STDERR: dict[str, Buffer] = {
+    name: b
+    for name, b in (
+        (
+            "AO",
+            Buffer(
+                "stderr", ("Y",), "none", "standard error of the AO reference (`--noise`)",
+                "effect", valid="non-negative",
+            ),
+        ),
+        (
+            "RGB",
+            Buffer(
+                "stderr", _RGB, "radiance", "standard error of the reference per colour channel "
+                "(`--noise`)", "effect", display="tonemap", valid="non-negative",
+            ),
+        ),
+    )
+}  # fmt: skip
+"""Per reference: the buffer of its pixels' standard errors, stored beside it in ref.exr as a
+layer (`stderr.Y`, `stderr.R` ...), so readers of the reference see the image as before."""
+
+
 def get_attribute(name: str) -> Buffer:
     """The buffer called `name`; unknown names raise a ValueError that lists the known ones."""
     if name not in ATTRIBUTES:

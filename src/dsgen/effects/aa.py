@@ -1,5 +1,5 @@
 """Anti-aliasing (paper Sec. 5): the inputs point-sampled at pixel centres, the reference
-supersampled on a k x k grid inside each pixel (paper: 8x) and box filtered."""
+supersampled with k^2 points inside each pixel (paper: 8x per axis) and box filtered."""
 
 from __future__ import annotations
 
@@ -19,23 +19,23 @@ class AAParams:
 
 
 def make_renderer(params: AAParams):
-    """Direct light averaged over a regular sub-pixel grid: deterministic; --spp is unused."""
-    from dsgen.render.estimate import estimate
+    """Direct light averaged over factor^2 points inside each pixel, drawn by the sampler (a
+    sobol net beat the regular grid it replaced: 0.6 against 1.0 thousandths RMSE on room at
+    64 spp, equal on courtyard, `bench/bench_sampler.py`); --spp is unused."""
     from dsgen.render.shading import shade
 
     def render(ctx: ViewContext) -> EffectOutput:
         radiance = shade(ctx.rs, ctx.table, ctx.view.light)
-        spp = params.factor**2
-        scene = ctx.rs.mi_scene
-        image = estimate(ctx.view.camera, scene, radiance, spp, ctx.view.seed, subpixel="grid")
-        return EffectOutput(image, params={"supersampling": spp})
+        spp = SPEC.samples(params)
+        image, error = ctx.estimate(radiance, jitter=True, spp=spp)
+        return EffectOutput(image, params={"supersampling": spp}, stderr=error)
 
     return render
 
 
 SPEC = EffectSpec(
     name="aa",
-    description="anti-aliasing: direct light supersampled 8x8 per pixel, box filtered",
+    description="anti-aliasing: direct light supersampled 64x per pixel, box filtered",
     inputs=("Ds", "L"),
     reference="RGB",
     mono=True,
@@ -45,6 +45,7 @@ SPEC = EffectSpec(
     spp=64,
     test_spp=64,
     params=AAParams,
+    samples=lambda params: params.factor**2,
     make_renderer=make_renderer,
     texture_prob=1.0,
 )

@@ -27,16 +27,13 @@ class AOParams:
 
 def make_renderer(params: AOParams):
     """AO references with the `dsgen_ao` kernel at the G-buffer's pixel centres."""
-    from dsgen.render.estimate import estimate
     from dsgen.render.integrators.ao import ao_radiance
 
     cosine = params.weighting == "cosine"
 
     def render(ctx: ViewContext) -> EffectOutput:
-        scene = ctx.rs.mi_scene
-        radiance = ao_radiance(scene, params.radius, cosine)
-        image = estimate(ctx.view.camera, scene, radiance, ctx.spp, ctx.view.seed)
-        return EffectOutput(image[..., :1])
+        image, error = ctx.estimate(ao_radiance(ctx.rs.mi_scene, params.radius, cosine))
+        return EffectOutput(image[..., :1], stderr=None if error is None else error[..., :1])
 
     return render
 
@@ -51,7 +48,7 @@ SPEC = EffectSpec(
     levels=6,
     resolution=512,
     spp=64,
-    test_spp=1024,
+    test_spp=256,
     params=AOParams,
     make_renderer=make_renderer,
 )

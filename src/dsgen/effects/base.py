@@ -63,6 +63,25 @@ class ViewContext:
     spp: int
     rng: np.random.Generator
     """The effect's own per-view random stream (views stay the same across effects)."""
+    sampler: str = "sobol"
+    """How references draw their samples (`render/sampler.py`): 'sobol' or 'independent'."""
+    noise: int = 0
+    """Replicates whose spread gives each reference pixel's standard error; 0: none."""
+
+    def estimate(
+        self, radiance: Any, lens: Any = None, jitter: bool = False, spp: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(reference, its standard error or None) of a radiance kernel at this view's camera,
+        seed and sampler, with `spp` (default: the view's) samples (`render/estimate.py`)."""
+        from dsgen.render.estimate import estimate, estimate_noise
+
+        camera, scene, seed = self.view.camera, self.rs.mi_scene, self.view.seed
+        spp = spp or self.spp
+        if self.noise:
+            return estimate_noise(
+                camera, scene, radiance, spp, seed, self.noise, lens, jitter, self.sampler
+            )
+        return estimate(camera, scene, radiance, spp, seed, lens, jitter, self.sampler), None
 
 
 @dataclass
@@ -72,6 +91,8 @@ class EffectOutput:
     reference: np.ndarray
     attributes: dict[str, np.ndarray] = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    stderr: np.ndarray | None = None
+    """Each reference pixel's standard error (`--noise`), shaped like the reference."""
 
 
 EffectRenderer = Callable[[ViewContext], EffectOutput]
@@ -153,16 +174,25 @@ class EffectSpec:
     kernel: int = 3
     resolution: int = 256
     """Default image size (square), pixels (paper: 512 for AO, 256 for the rest)."""
-    spp: int = 256
-    """Default samples per pixel of train and val references (paper: 64 for AO, 256 else)."""
-    test_spp: int = 2048
-    """Default samples per pixel of test references (noise-free)."""
+    spp: int = 64
+    """Default samples per pixel of train and val references (paper: 64 for AO, 256 else; 64
+    sobol samples have the noise of 256 white-noise ones or less on every effect,
+    `bench/results/sampler.md`)."""
+    test_spp: int = 512
+    """Default samples per pixel of test references (near noise-free)."""
     texture_prob: float = 0.5
     """Default chance an object is textured (paper: textures make blur effects learnable)."""
     bakes_environment: bool = False
     """True for effects whose reference bakes a fixed environment map (flips are refused)."""
     fills: tuple[str, ...] = ()
     """Schema buffers that this effect, not the attribute pass, fills."""
+    samples: Callable[[Any], int] | None = None
+    """params -> the spp of its references, where they take it from their parameters (aa:
+    factor^2) and --spp is unused."""
+    sampled: bool = True
+    """Its reference is a Monte Carlo estimate drawn by the sampler (False: deterministic given
+    the view, as sss's profile and mb's shutter instants), so `--sampler` matters and `--noise`
+    can measure it."""
     captured: bool = False
     """Captured data (`dsgen ingest`), not rendered: render refuses it, and its lighting is fixed
     in camera space, so augmentation refuses rotations and flips."""

@@ -32,15 +32,13 @@ class DOParams:
 def make_renderer(params: DOParams):
     """do references with the `dsgen_do` kernel."""
     from dsgen.render.environment import Environment
-    from dsgen.render.estimate import estimate
     from dsgen.render.integrators.do import do_radiance
 
     env = Environment.from_name(params.envmap)
 
     def render(ctx: ViewContext) -> EffectOutput:
-        radiance = do_radiance(ctx.rs.mi_scene, env, params.radius)
-        image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, ctx.spp, ctx.view.seed)
-        return EffectOutput(image)
+        image, error = ctx.estimate(do_radiance(ctx.rs.mi_scene, env, params.radius))
+        return EffectOutput(image, stderr=error)
 
     return render
 

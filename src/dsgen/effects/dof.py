@@ -62,19 +62,16 @@ def f_px(camera) -> float:
 def render_through_lens(ctx: ViewContext, params: DoFParams, extra=None) -> EffectOutput:
     """The direct-lit Phong image (plus an effect's `extra` term at the hit, `shading.shade`)
     through the view's lens."""
-    from dsgen.render.estimate import estimate
     from dsgen.render.film import ThinLens
     from dsgen.render.shading import shade
 
     F, B = sample_lens(params, ctx)
     R = B * F / f_px(ctx.view.camera)
     radiance = shade(ctx.rs, ctx.table, ctx.view.light, extra)
-    image = estimate(
-        ctx.view.camera, ctx.rs.mi_scene, radiance, ctx.spp, ctx.view.seed, ThinLens(R, F)
-    )
+    image, error = ctx.estimate(radiance, ThinLens(R, F))
     buffers = lens_buffers(ctx.attributes["Ds"], ctx.attributes["mask"], F, B)
-    lens = {"focus_distance": F, "aperture_radius": R, "coc_px_at_infinity": B}
-    return EffectOutput(image, buffers, lens)
+    info = {"focus_distance": F, "aperture_radius": R, "coc_px_at_infinity": B}
+    return EffectOutput(image, buffers, info, error)
 
 
 def make_renderer(params: DoFParams):

@@ -28,7 +28,6 @@ class GIParams:
 
 def make_renderer(params: GIParams):
     """gi references with the `dsgen_gi` kernel on the view's materials and light."""
-    from dsgen.render.estimate import estimate
     from dsgen.render.integrators.gi import gi_radiance
     from dsgen.render.materials import view_materials
     from dsgen.render.shading import point_light
@@ -36,9 +35,8 @@ def make_renderer(params: GIParams):
     def render(ctx: ViewContext) -> EffectOutput:
         materials = view_materials(ctx.rs, ctx.table)
         light = point_light(ctx.view.light)
-        radiance = gi_radiance(ctx.rs.mi_scene, materials, *light, params.radius)
-        image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, ctx.spp, ctx.view.seed)
-        return EffectOutput(image, params={"radius": params.radius})
+        image, error = ctx.estimate(gi_radiance(ctx.rs.mi_scene, materials, *light, params.radius))
+        return EffectOutput(image, params={"radius": params.radius}, stderr=error)
 
     return render
 

@@ -29,16 +29,16 @@ class IBLParams:
 def make_renderer(params: IBLParams):
     """ibl references with the `dsgen_ibl` kernel on the view's materials."""
     from dsgen.render.environment import Environment
-    from dsgen.render.estimate import estimate
     from dsgen.render.integrators.ibl import ibl_radiance
     from dsgen.render.materials import view_materials
 
     env = Environment.from_name(params.envmap)
 
     def render(ctx: ViewContext) -> EffectOutput:
-        radiance = ibl_radiance(ctx.rs.mi_scene, view_materials(ctx.rs, ctx.table), env)
-        image = estimate(ctx.view.camera, ctx.rs.mi_scene, radiance, ctx.spp, ctx.view.seed)
-        return EffectOutput(image)
+        image, error = ctx.estimate(
+            ibl_radiance(ctx.rs.mi_scene, view_materials(ctx.rs, ctx.table), env)
+        )
+        return EffectOutput(image, stderr=error)
 
     return render
 

@@ -112,6 +112,7 @@ SPEC = EffectSpec(
     mono=True,
     params=MBParams,
     make_renderer=make_renderer,
+    sampled=False,
     texture_prob=1.0,
     fills=("F",),
 )

@@ -36,5 +36,6 @@ SPEC = EffectSpec(
     kernel=5,
     params=RSParams,
     make_renderer=make_renderer,
+    sampled=False,
     captured=True,
 )

@@ -55,5 +55,6 @@ SPEC = EffectSpec(
     test_spp=1,
     params=SSSParams,
     make_renderer=make_renderer,
+    sampled=False,
     texture_prob=1.0,
 )

@@ -18,10 +18,13 @@ from dsgen.effects.base import EffectSpec, make_params, params_to_json
 from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import Recipe, builtin_recipes, parse
 from dsgen.schema import REFERENCES, Buffer
+from dsgen.seeds import NOISE_REPLICATES, check_sampler
 from dsgen.storage.manifest import FORMAT
 from dsgen.storage.shards import atomic_write
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+MAX_SPP = 2**31
+"""The most samples a pixel can have: the samplers number them in 32-bit integers."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,13 @@ class RenderConfig:
     ones is capped by their noise; the test spp makes it measure quality."""
     seed: int = 0
     """Data set seed; every view's randomness derives from (seed, scene, view index)."""
+    sampler: str = "sobol"
+    """How references draw a pixel's samples: sobol (Owen-scrambled, stratified in every pair of
+    dimensions; 3.7x to 38x fewer samples than white noise for its error at 64 spp) or
+    independent (white noise)."""
+    noise: bool = False
+    """Store each reference pixel's standard error (ref.exr layer `stderr`), from 4
+    independently scrambled replicates; needs spp multiples of 4 and a sampled effect."""
     shard_size: int = 100
     """Views per shard (one task)."""
     attributes: str = "inputs"
@@ -81,6 +91,17 @@ class RenderConfig:
         ):
             if value is not None and value < low:
                 raise ValueError(f"--{name} must be >= {low}, got {value}")
+            if "spp" in name and value is not None and value > MAX_SPP:
+                raise ValueError(
+                    f"--{name} {value}: expected at most 2^31 samples per pixel (the sampler "
+                    "numbers a pixel's samples in 32 bits)"
+                )
+        check_sampler(self.sampler)
+        if self.noise:
+            spps = [self.spp or spec.spp, self.test_spp or spec.test_spp, self.val_spp]
+            if spec.samples is not None:
+                spps = [spec.samples(make_params(spec, self.params))]
+            check_noise(spec, spps)
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"--seed must be in [0, 2^32), got {self.seed}")
         if not 0 <= self.min_coverage <= 1:
@@ -109,10 +130,32 @@ class RenderConfig:
             params=params,
         )
 
+    @property
+    def noise_replicates(self) -> int:
+        """Replicates per reference: NOISE_REPLICATES with `noise`, else 0."""
+        return NOISE_REPLICATES if self.noise else 0
+
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
         d["scenes"], d["texture_dirs"] = list(self.scenes), list(self.texture_dirs)
         return d
+
+
+def check_noise(spec: EffectSpec, spps: list[int | None]) -> None:
+    """Refuse `--noise` for an effect whose reference is not sampled, or an spp that the
+    replicates cannot split evenly."""
+    if not spec.sampled:
+        raise ValueError(
+            f"--noise: effect {spec.name!r} has a deterministic reference (no Monte Carlo "
+            "noise to measure); expected an effect that samples: ao, gi, do, ibl, dof, multi, aa"
+        )
+    for spp in spps:
+        if spp is not None and spp % NOISE_REPLICATES:
+            raise ValueError(
+                f"--noise: spp {spp} does not split into {NOISE_REPLICATES} replicates; "
+                f"expected a multiple of {NOISE_REPLICATES} for --spp, --val-spp and --test-spp "
+                "(aa: factor^2)"
+            )
 
 
 BYTES_PER_PIXEL = 4096
@@ -256,6 +299,8 @@ def check_config(out: Path, cfg: RenderConfig) -> None:
             f"that began it and convert it with `dsgen upgrade {out}`, or choose another --out"
         )
     old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
+    old.setdefault("sampler", "independent")  # and before --sampler
+    old.setdefault("noise", False)
     if old != cfg.to_json():
         diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
         raise ValueError(

@@ -182,13 +182,16 @@ def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = Non
     check_config(out, job.cfg)
     remove_stale(out)
     variant = ", ".join(sorted(variants)) if variants else backend.variant()
+    shards = {t.shard: t.count for t in job.tasks}
+    done = [rel for rel in shards if (out / rel).exists()]
     return manifest.write(
         out,
         config=job.cfg.to_json(),
         attributes=list(job.stored),
         reference=job.reference,
         scenes=job.scenes_by_split(),
-        shards={t.shard: t.count for t in job.tasks},
+        shards=shards,
         versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
         files=input_files(job.cfg.params),
+        noise=manifest.relative_noise(out, done) if job.cfg.noise else None,
     )

@@ -18,7 +18,7 @@ from dsgen.pipeline.plan import Job, Task
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
 from dsgen.render.materials import MaterialTable, TexturePool
-from dsgen.sample import Sample, decode, provenance, sample_key
+from dsgen.sample import Sample, decode, noise_summary, provenance, sample_key
 from dsgen.scene import recipe as recipes
 from dsgen.scene import textures
 from dsgen.scene.model import Scene
@@ -93,6 +93,7 @@ class TaskRenderer:
 
     def render_view(self, task: Task, index: int) -> Sample:
         """View `index` of the task's scene, rendered with the task's spp."""
+        cfg = self.cfg
         rs, targets = self.scene(task.scene)
         t0 = time.perf_counter()
         view = sample_view(rs.source, index, self.cfg.seed, self.view_cfg, rs.probe, targets)
@@ -101,7 +102,10 @@ class TaskRenderer:
         attributes = render_attributes(rs, view.camera, view.light, table)
         t2 = time.perf_counter()
         rng = effect_rng(self.cfg.seed, task.scene, index)
-        out = self.effect(ViewContext(rs, view, table, attributes, task.spp, rng))
+        ctx = ViewContext(
+            rs, view, table, attributes, task.spp, rng, cfg.sampler, cfg.noise_replicates
+        )
+        out = self.effect(ctx)
         attributes.update(out.attributes)
         t3 = time.perf_counter()
         self.render_seconds += t3 - t0
@@ -111,6 +115,9 @@ class TaskRenderer:
             key=key,
             split=task.split,
             spp=task.spp,
+            sampler=cfg.sampler,
+            noise=cfg.noise_replicates,
+            reference_noise=noise_summary(out.reference, out.stderr, attributes["mask"]),
             seed=self.cfg.seed,
             effect=self.spec.name,
             effect_params=self.cfg.params,
@@ -121,7 +128,7 @@ class TaskRenderer:
             variant=self.variant,
         )
         self.timings[key] = {"view_s": t1 - t0, "attributes_s": t2 - t1, "reference_s": t3 - t2}
-        return Sample(key, attributes, out.reference, meta)
+        return Sample(key, attributes, out.reference, meta, out.stderr)
 
     def run_task(
         self,
@@ -167,8 +174,9 @@ class TaskRenderer:
         """The longest run of samples, from the task's first view on, that one of the stale
         temporaries of its shard holds complete and as this render writes them: whole tar
         members, decodable EXRs, the expected key and view, and the json of this render (its
-        effect, parameters, spp, seed, recipe, buffers, variant and dsgen). A temporary of
-        another render is discarded with a message; a cut last sample is dropped."""
+        effect, parameters, spp, sampler, noise, seed, recipe, buffers, variant and dsgen). A
+        temporary of another render is discarded with a message; a cut last sample is
+        dropped."""
         best: list[tuple[str, dict[str, bytes]]] = []
         for tmp in stale:
             good = []
@@ -200,6 +208,8 @@ class TaskRenderer:
         want = {
             "split": task.split,
             "spp": task.spp,
+            "sampler": self.cfg.sampler,
+            "noise_replicates": self.cfg.noise_replicates,
             "seed": self.cfg.seed,
             "effect": self.spec.name,
             "effect_params": self.cfg.params,

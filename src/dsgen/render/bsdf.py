@@ -67,7 +67,7 @@ class PhongBSDF(mi.BSDF):
     def sample(self, ctx, si, sample1, sample2, active=True):
         n = mi.Vector3f(0, 0, 1)  # the local frame's normal
         mat = self.material()
-        wo = phong_sample(mat, n, si.wi, sample1, sample2)
+        wo = phong_sample(mat, n, si.wi, sample2)
         bs = mi.BSDFSample3f()
         bs.wo = wo
         bs.pdf = phong_pdf(mat, n, si.wi, wo)

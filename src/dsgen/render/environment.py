@@ -1,11 +1,19 @@
 """An environment map on the device: bilinear lookup by direction and importance sampling.
 
-Lat-long convention of `dsgen.scene.envmaps` (Mitsuba's): u = atan2(d.x, -d.z) / 2 pi, v = acos(d.y)
-/ pi. Sampling picks a pixel with probability proportional to luminance * sin(theta) (plus a small
-floor, so that every direction the bilinear lookup can light has a density), then a uniform point
-in it; the density per solid angle is p_pixel * W * H / (2 pi^2 sin(theta)). The pixel is drawn
-from an alias table (Walker, Vose): one packet load per sample, where a search of the cumulative
-distribution took about log2(W H) dependent ones.
+Lat-long convention of `dsgen.scene.envmaps` (Mitsuba's): u = atan2(d.x, -d.z) / 2 pi,
+v = acos(d.y) / pi. Sampling picks a pixel with probability proportional to the largest
+luminance of its footprint times sin(theta) (plus a small floor, so that every direction the
+bilinear lookup can light has a density), then a uniform point in it; the density per solid
+angle is p_pixel * W * H / (2 pi^2 sin(theta)).
+
+The footprint is the 3 x 3 texels that a bilinear lookup inside the pixel reads. Weights from
+the pixel's own texel alone let a sun's bilinear fringe fall into pixels drawn at the floor's
+rate: those fireflies carried 74 % of do's squared error (courtyard, 64 spp). The pixel is
+found by inverting the marginal distribution of rows, then the row's conditional one (binary
+searches): monotone in both coordinates, so a stratified 2D point stays stratified over the
+map. An alias table (one load a draw) scattered the points: ibl on room and do on courtyard
+reached 1.3x and 1.8x white noise's equal-error factor at 64 spp, against 5.3x and 15.8x by
+inversion, which costs 1.4x to 1.6x their time per sample.
 """
 
 from __future__ import annotations
@@ -63,38 +71,39 @@ class Environment:
         self.height, self.width = image.shape[:2]
         lum = image @ np.array([0.2126, 0.7152, 0.0722], np.float32)
         sin_theta = np.sin((np.arange(self.height) + 0.5) / self.height * np.pi)[:, None]
-        weight = (np.maximum(lum, 0) + FLOOR * max(lum.mean(), 1e-6)) * sin_theta
+        reach = footprint_max(np.maximum(lum, 0))
+        weight = (reach + FLOOR * max(lum.mean(), 1e-6)) * sin_theta
         self.pmf = weight.ravel().astype(np.float64) / weight.sum()
         pmf32 = self.pmf.astype(np.float32)
         # Each texel carries its pixel's pmf as alpha, so a direction's radiance and density
         # come from the same four loads.
         rgba = np.concatenate([image, pmf32.reshape(self.height, self.width, 1)], axis=-1)
         self.data = jit.floats(rgba)
-        # Alias entries as packets (acceptance, alias index bits, its pmf, the alias's pmf):
-        # one load per draw, where there were three (do 3 %, ibl 6 to 9 % faster with the
-        # texels' pmf, side by side).
-        prob, alias = alias_table(self.pmf)
-        entries = np.stack(
-            [prob.astype(np.float32), alias.view(np.float32), pmf32, pmf32[alias]], axis=-1
-        )
-        self.alias = jit.floats(entries)
+        # Inverse-CDF tables in float32: the marginal over rows, and per row the conditional one.
+        grid = self.pmf.reshape(self.height, self.width)
+        rows = grid.sum(1)
+        self.marginal = jit.floats(np.minimum(np.cumsum(rows) / rows.sum(), 1.0))
+        conditional = np.cumsum(grid, 1) / rows[:, None]
+        conditional[:, -1] = 1.0
+        self.conditional = jit.floats(conditional)
 
-    def _pick(self, u: mi.Float, active: mi.Bool) -> tuple[mi.UInt32, mi.Float, mi.Float]:
-        """(pixel index drawn with the pmf, its pmf, u's remaining uniform fraction) by the
-        alias table."""
-        n = self.width * self.height
-        x = u * n
-        i = dr.minimum(mi.UInt32(x), n - 1)
-        frac = x - mi.Float(i)
-        prob, alias, pmf, pmf_alias = dr.gather(
-            mi.ArrayXf, self.alias, i, active, shape=(4, dr.width(i))
-        )
-        keep = frac < prob
-        index = dr.select(keep, i, dr.reinterpret_array(mi.UInt32, alias))
-        rest = dr.select(
-            keep, frac / dr.maximum(prob, 1e-30), (frac - prob) / dr.maximum(1 - prob, 1e-30)
-        )
-        return index, dr.select(keep, pmf, pmf_alias), dr.clip(rest, 0.0, 0.99999994)
+    def _invert(self, u: mi.Point2f, active: mi.Bool) -> tuple[mi.UInt32, mi.UInt32, mi.Point2f]:
+        """(row, column, position inside the pixel) that inverting the marginal distribution at
+        u.x, then the row's conditional one at u.y, gives (binary searches of inclusive CDFs)."""
+
+        def invert(table: mi.Float, base: mi.UInt32 | int, size: int, x: mi.Float):
+            k = dr.binary_search(0, size - 1, lambda k: self._at(table, base + k, active) < x)
+            lo = dr.select(k > 0, self._at(table, base + dr.maximum(k, 1) - 1, active), 0.0)
+            width = self._at(table, base + k, active) - lo
+            return k, dr.clip((x - lo) / dr.maximum(width, 1e-30), 0.0, 0.99999994)
+
+        i, fi = invert(self.marginal, 0, self.height, u.x)
+        j, fj = invert(self.conditional, i * self.width, self.width, u.y)
+        return i, j, mi.Point2f(fj, fi)
+
+    @staticmethod
+    def _at(table: mi.Float, k: mi.UInt32, active: mi.Bool) -> mi.Float:
+        return dr.gather(mi.Float, table, k, active)
 
     def _texel(self, i: mi.UInt32, j: mi.UInt32, active: mi.Bool) -> tuple[mi.Color3f, mi.Float]:
         """(radiance, pmf) of pixel (i, j mod width): one packet load (ibl measured 8 % faster
@@ -119,10 +128,10 @@ class Environment:
     ) -> tuple[mi.Vector3f, mi.Float, tuple[mi.Float, mi.Float]]:
         """(world direction, solid-angle density, lat-long point) of an importance-sampled
         direction; `lookup` of the point is its radiance, where it is needed."""
-        index, pmf, rest = self._pick(u.x, active)
-        i, j = index // self.width, index % self.width
-        uu = (mi.Float(j) + rest) / self.width
-        vv = (mi.Float(i) + u.y) / self.height
+        i, j, inside = self._invert(u, active)
+        pmf = self._texel(i, j, active)[1]  # the pmf `eval_pdf` reads: MIS weights sum to 1
+        uu = (mi.Float(j) + inside.x) / self.width
+        vv = (mi.Float(i) + inside.y) / self.height
         sin_t, cos_t = dr.sincos(vv * dr.pi)
         sin_p, cos_p = dr.sincos(uu * dr.two_pi)
         d = mi.Vector3f(sin_p * sin_t, cos_t, -cos_p * sin_t)
@@ -163,34 +172,15 @@ class Environment:
         return pmf * (self.width * self.height) / (2 * dr.pi * dr.pi * dr.maximum(sin_theta, 1e-6))
 
 
+def footprint_max(lum: np.ndarray) -> np.ndarray:
+    """(H, W) the largest of the 3 x 3 texels around each pixel (wrapping in u, clamped at the
+    poles): every texel a bilinear lookup inside the pixel can read."""
+    rows = np.maximum(lum, np.maximum(np.roll(lum, 1, 1), np.roll(lum, -1, 1)))
+    up = np.concatenate([rows[:1], rows[:-1]])
+    down = np.concatenate([rows[1:], rows[-1:]])
+    return np.maximum(rows, np.maximum(up, down))
+
+
 def polar_sine(d: mi.Vector3f) -> mi.Float:
     """sin(theta) of unit direction d, theta its angle to +y."""
     return dr.sqrt(dr.square(d.x) + dr.square(d.z))
-
-
-def alias_table(pmf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An alias table of a pmf: (acceptance probability, alias) per entry, so that entry i is
-    drawn as i with chance prob[i] / n and as alias[i] with (1 - prob[i]) / n.
-
-    Vose's pairing in vectorised rounds (a Python loop took 7.5 s for a 4K map): every light
-    entry (n pmf < 1) takes its deficit from the heavy entry in whose share of the cumulative
-    excess its cumulative deficit starts; heavies left below 1 are light in the next round.
-    A heavy never gives more than it has beyond 1 plus one light's deficit, so no weight turns
-    negative, and each round leaves at most the heavies open."""
-    n = len(pmf)
-    scaled = pmf * n
-    prob, alias = np.ones(n), np.arange(n, dtype=np.uint32)
-    open_ = np.arange(n)
-    while True:
-        light, heavy = open_[scaled[open_] < 1.0], open_[scaled[open_] >= 1.0]
-        deficit = 1.0 - scaled[light]
-        giver = np.searchsorted(
-            np.cumsum(scaled[heavy] - 1.0), np.cumsum(deficit) - deficit, "right"
-        )
-        paired = giver < len(heavy)
-        if not paired.any():  # done, or only rounding left: those entries keep prob 1
-            return prob, alias
-        taken = light[paired]
-        prob[taken], alias[taken] = scaled[taken], heavy[giver[paired]]
-        scaled[heavy] -= np.bincount(giver[paired], deficit[paired], minlength=len(heavy))
-        open_ = np.concatenate([light[~paired], heavy])

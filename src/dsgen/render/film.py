@@ -1,5 +1,6 @@
 """Camera rays in dsgen's own camera model (pinhole or thin lens): through pixel centres, as the
-attribute pass traces them, on a k x k grid inside each pixel (aa), or through a lens (dof)."""
+attribute pass traces them, through sampled points inside each pixel (aa), or through a lens
+(dof)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import mitsuba as mi
 
 from dsgen.camera import Camera
 from dsgen.render import jit
+from dsgen.render.sampler import Draws
 
 
 @dataclass(frozen=True)
@@ -24,22 +26,18 @@ class ThinLens:
 def sample_rays(
     camera: Camera,
     pixel: mi.UInt32,
-    sample: mi.UInt32,
-    spp: int,
-    sampler: mi.Sampler | None,
+    sampler: Draws | None,
     lens: ThinLens | None,
-    subpixel: str,
+    jitter: bool,
 ) -> mi.Ray3f:
-    """World rays of sample `sample` (of `spp`) in pixel `pixel` (row-major index)."""
+    """World rays of one sample in each pixel `pixel` (row-major index): through the pixel
+    centre, or with `jitter` through a point of the pixel that the sampler draws (aa); through
+    a lens, from a point of its disk that the sampler draws next (dof)."""
     K = camera.K
     fx, fy, cx, cy = (jit.scalar(v) for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
     u, v = mi.Float(pixel % camera.width), mi.Float(pixel // camera.width)
-    if subpixel == "grid":
-        k = int(round(spp**0.5))
-        u += (mi.Float(sample % k) + 0.5) / k
-        v += (mi.Float(sample // k) + 0.5) / k
-    else:
-        u, v = u + 0.5, v + 0.5
+    offset = sampler.next_2d() if jitter else mi.Point2f(0.5)
+    u, v = u + offset.x, v + offset.y
     d = mi.Vector3f((u - cx) / fx, (v - cy) / fy, 1.0)
     o = mi.Point3f(0.0)
     if lens is not None:
@@ -55,4 +53,4 @@ def sample_rays(
 def pixel_centre_rays(camera: Camera) -> mi.Ray3f:
     """World rays through every pixel centre, row-major (H * W lanes): the G-buffer's rays."""
     pixel = dr.arange(mi.UInt32, camera.width * camera.height)
-    return sample_rays(camera, pixel, mi.UInt32(0), 1, None, None, "centre")
+    return sample_rays(camera, pixel, None, None, False)

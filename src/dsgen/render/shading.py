@@ -199,14 +199,17 @@ def diffuse_share(mat: SurfaceMaterial) -> mi.Float:
     return dr.select(d + s > 0, d / (d + s), 1.0)
 
 
-def phong_sample(
-    mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, u: mi.Float, u2: mi.Point2f
-):
-    """A direction wi from the lobe mixture: cosine around n (cos a = sqrt(1 - u2.x)), or
-    cos^n around the mirror of wo (cos a = u2.x^(1 / (n + 1))); one frame and one sincos for
-    whichever lobe `u` picks."""
-    diffuse = u < diffuse_share(mat)
-    cos_a = dr.select(diffuse, dr.safe_sqrt(1 - u2.x), dr.power(u2.x, 1.0 / (mat.rgloss + 1)))
+def phong_sample(mat: SurfaceMaterial, n: mi.Vector3f, wo: mi.Vector3f, u2: mi.Point2f):
+    """A direction wi from the lobe mixture: u2.x below the diffuse share picks the diffuse
+    lobe, and is then stretched back to [0, 1) as x, so that each lobe keeps the stratification
+    of u2 (a separate lobe draw left each lobe a random subset of a pixel's points: ibl
+    converged slower). Cosine around n (cos a = sqrt(1 - x)), or cos^n around the mirror of wo
+    (cos a = x^(1 / (n + 1))); one frame and one sincos for whichever lobe is picked."""
+    pd = diffuse_share(mat)
+    diffuse = u2.x < pd
+    x = dr.select(diffuse, u2.x / pd, (u2.x - pd) / (1 - pd))
+    x = dr.clip(x, 0.0, 0.99999994)
+    cos_a = dr.select(diffuse, dr.safe_sqrt(1 - x), dr.power(x, 1.0 / (mat.rgloss + 1)))
     sin_a = dr.safe_sqrt(1 - cos_a * cos_a)
     s, c = dr.sincos(dr.two_pi * u2.y)
     axis = mi.Frame3f(dr.select(diffuse, n, reflect(wo, n)))

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 from dsgen.schema import SPLITS, Buffer
-from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, sha256
+from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, read_samples, sha256
 
 MANIFEST = "dataset.json"
 FORMAT = 2
@@ -39,9 +39,11 @@ def write(
     shards: dict[str, int],
     versions: dict[str, str],
     files: dict[str, dict] | None = None,
+    noise: dict[str, float] | None = None,
 ) -> dict:
     """Write the manifest for the complete shards among `shards` (paths relative to `out`, with
-    the samples each must hold); a shard with another count is damaged and refused."""
+    the samples each must hold); a shard with another count is damaged and refused. `noise`:
+    each split's relative noise (`relative_noise`), where references store their errors."""
     entries, missing = [], []
     for rel, count in shards.items():
         path = out / rel
@@ -65,6 +67,8 @@ def write(
             "test": config["test_spp"],
         },
         "seed": config["seed"],
+        "sampler": config.get("sampler", "independent"),
+        "noise": noise,
         "attributes": {b.name: b.exr_channels for b in attributes},
         "attribute_frames": {b.name: b.frame for b in attributes},
         "reference": {reference.name: reference.exr_channels},
@@ -160,3 +164,16 @@ def rewrite(out: Path, meta: dict, kept: list[dict], new: list[str]) -> dict:
     meta["samples"] = per_split(entries)
     save(out, meta)
     return meta
+
+
+def relative_noise(out: Path, shards: list[str]) -> dict[str, float]:
+    """Per split, the references' RMS standard error over their RMS value on surface pixels,
+    from the `reference_noise` each sample json of `shards` records (`--noise`)."""
+    sums: dict[str, list[float]] = {}
+    for rel in shards:
+        for _, members in read_samples(out / rel):
+            noise = json.loads(members["json"])["reference_noise"]
+            acc = sums.setdefault(rel.split("/")[0], [0.0, 0.0])
+            acc[0] += noise["mean_stderr2"] * noise["pixels"]
+            acc[1] += noise["mean_reference2"] * noise["pixels"]
+    return {split: (e / r) ** 0.5 if r > 0 else 0.0 for split, (e, r) in sums.items()}

@@ -46,7 +46,7 @@ def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment) -> 
         wi_e, pdf_e, uv_e = env.sample(sampler.next_2d(hit), hit)
         f_e, pdf_be = phong_eval_pdf(mat, n, wo, wi_e)
         ok_e = above(wi_e, pdf_e)
-        wi_b = phong_sample(mat, n, wo, sampler.next_1d(hit), sampler.next_2d(hit))
+        wi_b = phong_sample(mat, n, wo, sampler.next_2d(hit))
         f_b, pdf_b = phong_eval_pdf(mat, n, wo, wi_b)
         ok_b = above(wi_b, pdf_b)
         le_b, pdf_eb = env.eval_pdf(wi_b, ok_b)
