@@ -7,7 +7,8 @@ Per effect: RMSE over surface pixels against a converged render of the same view
 its three errors); the worst 1 % of pixels' share of the squared error; and seconds per view at
 64 spp (fastest of 7 after a warm-up, the two samplers alternating). aa's references are its
 factor^2 points per pixel (4, 8 and 16 per axis), its error over all pixels. Last, mb's
-shutter instants (no sampler: every pixel of a view shares them) against 1024 instants. Writes
+shutter instants (no sampler: every pixel of a view shares them) against 1024 instants, and the
+samplers' own cost per sample (a kernel that only draws). Writes
 `results/sampler.md` and `results/sampler.json` with date, machine and commit.
 """
 
@@ -148,6 +149,33 @@ def measure(effect: str, size: int) -> dict:
     return rows
 
 
+def measure_draws(size: int, spp: int = 256) -> dict[str, float]:
+    """ns per sample of the samplers alone: a kernel that only makes two 2D draws per sample
+    (as ibl and do do) on an empty scene, fastest of 10 alternating rounds."""
+    import mitsuba as mi
+
+    from dsgen.camera import Camera, look_at
+    from dsgen.render.estimate import estimate
+    from dsgen.render.shading import Radiance
+
+    camera = Camera(look_at([0, 2, 3], [0, 0, 0]), 50.0, size, size)
+    scene = mi.load_dict({"type": "scene"})
+
+    def sample(state, draws):
+        a, b = draws.next_2d(), draws.next_2d()
+        return mi.Color3f(a.x * b.y, a.y, b.x)
+
+    kernel = Radiance(lambda ray, first: first[1], sample)
+    seconds: dict[str, list[float]] = {"independent": [], "sobol": []}
+    for sampler in seconds:
+        estimate(camera, scene, kernel, spp, 0, sampler=sampler)  # compile
+    for _ in range(10):
+        for sampler in seconds:
+            run = lambda s=sampler: estimate(camera, scene, kernel, spp, 0, sampler=s)  # noqa: E731
+            seconds[sampler].append(_once(run))
+    return {s: min(t) / (size * size * spp) * 1e9 for s, t in seconds.items()}
+
+
 MB_TIMES = (8, 16, 32, 64, 128)
 
 
@@ -259,6 +287,7 @@ def main() -> None:
     backend.variant()
     results = {e: measure(e, args.size) for e in effects}
     mb = measure_mb(args.size)
+    draws = measure_draws(args.size)
     head = machine_header(f"sampler: sobol vs independent, {args.size} x {args.size}")
     lines = [
         *head,
@@ -270,12 +299,19 @@ def main() -> None:
         *noise_table(results),
         "",
         *mb_table(mb),
+        "",
+        "The samplers alone, two 2D draws a sample (256 spp, empty scene): "
+        + ", ".join(f"{s} {ns:.2f} ns" for s, ns in draws.items())
+        + " a sample",
     ]
     print("\n".join(lines))
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "sampler.md").write_text("\n".join(lines) + "\n")
     (RESULTS / "sampler.json").write_text(
-        json.dumps({"header": head, "size": args.size, "results": results, "mb": mb}, indent=1)
+        json.dumps(
+            {"header": head, "size": args.size, "results": results, "mb": mb, "draws_ns": draws},
+            indent=1,
+        )
     )
 
 

@@ -78,21 +78,26 @@ class Sobol:
         self.draw = 0
         """Draws so far (a trace-time count: each draw of a kernel is a dimension pair)."""
 
-    def _next(self) -> tuple[mi.UInt32, mi.UInt32]:
-        """(shuffled index, seed) of the next draw."""
+    def _next(self) -> tuple[mi.UInt32, mi.UInt32, mi.UInt32]:
+        """(shuffled index, seeds of the two coordinates' scrambles) of the next draw. The
+        shuffle is a nested scramble of the index with bit 0 its last digit, so that every bit
+        of the shuffled index depends on all of the index's (with bit 0 its leading digit, the
+        points' leading digits stayed alike in every draw: r = 0.75 between draws); for
+        indices below 2^m it permutes [0, 2^m) and adds constant high bits, which a net
+        ignores."""
         seed = mix(self.pixel_seed + ((self.draw + 1) * _GOLDEN & 0xFFFFFFFF))
         self.draw += 1
         shuffled = dr.brev(laine_karras(dr.brev(self.index), seed))
-        return shuffled, seed
+        return shuffled, seed * 0x9E3779B1, seed * 0x85EBCA77
 
     def next_1d(self, active: mi.Bool = True) -> mi.Float:
-        j, seed = self._next()
-        return to_unit(laine_karras(j, mix(seed ^ 1)))
+        j, seed_x, _ = self._next()
+        return to_unit(laine_karras(j, seed_x))
 
     def next_2d(self, active: mi.Bool = True) -> mi.Point2f:
-        j, seed = self._next()
-        x = to_unit(laine_karras(j, mix(seed ^ 1)))
-        return mi.Point2f(x, to_unit(laine_karras(sobol_dim1_reversed(j), mix(seed ^ 2))))
+        j, seed_x, seed_y = self._next()
+        x = to_unit(laine_karras(j, seed_x))
+        return mi.Point2f(x, to_unit(laine_karras(sobol_dim1_reversed(j), seed_y)))
 
 
 def pixel_seed(seed: mi.UInt32 | int, pixel: mi.UInt32) -> mi.UInt32:
