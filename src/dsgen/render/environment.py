@@ -12,7 +12,7 @@ rate: those fireflies carried 74 % of do's squared error (courtyard, 64 spp). Th
 found by inverting the marginal distribution of rows, then the row's conditional one (binary
 searches): monotone in both coordinates, so a stratified 2D point stays stratified over the
 map. An alias table (one load a draw) scattered the points: ibl on room and do on courtyard
-reached 1.3x and 1.8x white noise's equal-error factor at 64 spp, against 5.3x and 15.8x by
+reached 1.3x and 1.8x white noise's equal-error factor at 64 spp, against 5.3x and 15.3x by
 inversion, which costs 1.4x to 1.6x their time per sample.
 """
 
