@@ -238,7 +238,7 @@ def dataset_with_shards(recipe, out: Path, views: int = 12):
 def test_augment_killed_and_rerun_equals_an_uninterrupted_run(recipe, tmp_path, mi):
     dataset_with_shards(recipe, tmp_path / "a")
     shutil.copytree(tmp_path / "a", tmp_path / "b")
-    cmd = [sys.executable, "-m", "dsgen.cli", "augment", str(tmp_path / "a"), "--all8"]
+    cmd = [sys.executable, "-m", "dsgen", "augment", str(tmp_path / "a"), "--all8"]
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.DEVNULL,
@@ -254,7 +254,7 @@ def test_augment_killed_and_rerun_equals_an_uninterrupted_run(recipe, tmp_path, 
     assert 0 < done < 12, done  # killed in the middle
     subprocess.run(cmd, check=True, capture_output=True)
     subprocess.run(
-        [sys.executable, "-m", "dsgen.cli", "augment", str(tmp_path / "b"), "--all8"],
+        [sys.executable, "-m", "dsgen", "augment", str(tmp_path / "b"), "--all8"],
         check=True,
         capture_output=True,
     )

@@ -230,7 +230,7 @@ def test_an_ingest_reruns_as_a_no_op_and_refuses_another_into_its_folder(rendere
         (("--test", "nowhere"), "--test names unknown sequences ['nowhere']"),
         (("--crop", "100"), "--crop 100 exceeds the 48x48 frame"),
         (("--min-depth", "5", "--max-depth", "1"), "0 < min < max"),
-        (("--depth-scale", "0"), "--depth-scale must be > 0"),
+        (("--depth-scale", "0"), "--depth-scale must be finite and > 0"),
         (("--val-fraction", "1"), "--val-fraction must be in [0, 1)"),
         (("--shard-size", "0"), "--shard-size must be >= 1"),
         (("--res", "4"), "--res must be >= 8 pixels"),

@@ -125,7 +125,7 @@ def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
     """A second render in a fresh process with one thread gives identical shard bytes; the
     render seconds are beside them, in timing/<split>/<shard>.json."""
     out = tmp_path / "again"
-    cmd = [sys.executable, "-m", "dsgen.cli"]
+    cmd = [sys.executable, "-m", "dsgen"]
     cmd += render_args(out, recipes, "--attributes", "all", "--threads", "1")
     subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "COLUMNS": "80"})
     shards = sorted(p.relative_to(dataset) for p in dataset.rglob("*.tar"))

@@ -111,7 +111,7 @@ def test_the_graph_sees_function_level_imports():
     the command line is at the top, imported by nobody."""
     graph = imports()
     assert "dsgen.render.integrators.ao" in graph["dsgen.effects.ao"]
-    assert [a for a, targets in graph.items() if "dsgen.cli" in targets] == ["dsgen.__main__"]
+    assert [a for a, targets in graph.items() if "dsgen.cli" in targets] == ["dsgen.entry"]
 
 
 def test_only_the_renderer_imports_mitsuba_and_drjit_at_module_level():

@@ -283,7 +283,7 @@ def test_verify_reports_leftover_temporaries_counts_sizes_and_effect(ds):
 
 def test_two_identical_renders_into_one_folder_both_succeed(recipes, base, tmp_path):
     out = tmp_path / "twice"
-    cmd = [sys.executable, "-m", "dsgen.cli", "render", "--effect", "ao", "--scenes", recipes,
+    cmd = [sys.executable, "-m", "dsgen", "render", "--effect", "ao", "--scenes", recipes,
            "--out", str(out), *TINY]  # fmt: skip
     env = {**os.environ, "DRJIT_NUM_THREADS": "1"}
     first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -433,7 +433,7 @@ def killed_then_rerun(cmd: list[str], first: str, delay: float, folder: Path) ->
     return killed
 
 
-DSGEN = [sys.executable, "-m", "dsgen.cli"]
+DSGEN = [sys.executable, "-m", "dsgen"]
 
 
 def tars_and_manifest(folder: Path) -> dict:

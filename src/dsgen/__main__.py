@@ -1,5 +1,5 @@
 """`python -m dsgen ...` (and `torchrun -m dsgen train ...`) runs the command line."""
 
-from dsgen.cli import main
+from dsgen.entry import main
 
 main()

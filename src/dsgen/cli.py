@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -11,6 +13,7 @@ import click
 import typer
 
 from dsgen.options import config_options, opt
+from dsgen.storage import guard, jsondata
 
 HELP = {"help_option_names": ["-h", "--help"]}
 app = typer.Typer(
@@ -71,10 +74,12 @@ def errors(command):
 
     @functools.wraps(command)
     def wrapped(*args, **kwargs):
-        from dsgen.stopping import EXIT_CODES, Interrupted, Stopped, signal_name
+        from dsgen.stopping import EXIT_CODES, Interrupted, Stopped, check, signal_name
 
         try:
-            return command(*args, **kwargs)
+            result = command(*args, **kwargs)
+            check()  # a stop whose exception a library swallowed (trimesh's imports do)
+            return result
         except (typer.Exit, click.exceptions.Exit, click.ClickException, click.exceptions.Abort):
             raise
         except Interrupted as e:
@@ -87,6 +92,10 @@ def errors(command):
             name = signal_name(e)
             typer.echo(f"dsgen: interrupted ({name})", err=True)
             raise typer.Exit(EXIT_CODES[name]) from None
+        except BrokenPipeError:  # `dsgen baselines | head -1`: the reader had enough
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
+            raise typer.Exit(141) from None  # as a program that SIGPIPE stopped
         except Exception as e:
             if debugging():
                 raise
@@ -199,7 +208,6 @@ def render(
             params=params,
         )
     )
-    check_out(out)
     if finalize:
         meta = finalize_dataset(job, out)
         missing = meta["missing_shards"]
@@ -208,6 +216,7 @@ def render(
             f"{len(missing)} tasks missing{': ' + ', '.join(missing) if missing else ''}"
         )
         return
+    check_out(out)
     backend.variant(variant)
     backend.set_threads(threads)
     report = render_dataset(
@@ -246,6 +255,8 @@ def preview(
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
     from dsgen.preview import preview as make
 
+    if out is not None:
+        guard.check_folder_out(out, [dataset])
     paths = make(dataset, samples, out)
     for p in paths:
         typer.echo(str(p))
@@ -273,6 +284,8 @@ def augment_cmd(
     from dsgen.datasets import augment_dataset
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
+    if out is not None:
+        guard.check_folder_out(out, [dataset])
     meta = augment_dataset(
         dataset,
         out,
@@ -324,17 +337,18 @@ def stats_cmd(
 ):
     """How the references were sampled and their relative noise; per split and channel: min,
     mean, max and 1/50/99 % percentiles (surface pixels), and the NaN/Inf count."""
-    import json
 
     from dsgen.datasets import stats
     from dsgen.storage import manifest
 
     if out and not out.parent.is_dir():
         raise ValueError(f"--out '{out}': its folder does not exist")
+    if out:
+        guard.check_file_out(out, [dataset])
     table = stats(dataset)
     if out:
         try:
-            out.write_text(json.dumps(table, indent=2))
+            out.write_text(jsondata.dumps(table, indent=2))
         except OSError as e:
             raise ValueError(f"--out '{out}': {e.strerror or e}") from e
     meta = manifest.read(dataset)
@@ -368,6 +382,7 @@ def merge_cmd(
     """Merge data sets of the same effect and channel layout into one."""
     from dsgen.datasets import merge
 
+    guard.check_folder_out(out, datasets)
     meta = merge(datasets, out)
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"merged {len(datasets)} data sets into {out}: {counts} samples")
@@ -385,6 +400,7 @@ def train_cmd(
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
     from dsgen.train import TrainConfig, train
 
+    guard.check_folder_out(out, [dataset])
     cfg = TrainConfig(data=str(dataset), out=str(out), **fields)
     last = train(cfg, resume)
     typer.echo(f"trained {out}: step {last['step']}, loss {last.get('loss', float('nan')):.4f}")
@@ -485,6 +501,8 @@ def baseline_cmd(
     from dsgen.storage import manifest
 
     meta = manifest.read(dataset)
+    if out is not None:
+        guard.check_folder_out(out, [dataset])
     m = method(method_name, meta, parse_params(param or []), preset)
     table = score_baseline(dataset, split, m, out, device)
     typer.echo(f"{m.name} on {dataset} ({split}): {_settings(table['methods'][m.name])}")
@@ -537,6 +555,7 @@ def shade_cmd(
     """Run a trained Deep Shader on one sample's attribute buffers."""
     from dsgen.evaluate import shade
 
+    guard.check_file_out(out, [run, attrs])
     shade(run, attrs, out)
     typer.echo(str(out))
 
@@ -551,6 +570,7 @@ def export_cmd(
     its metadata."""
     from dsgen.evaluate import export_onnx
 
+    guard.check_file_out(out, [run])
     export_onnx(run, out)
     typer.echo(str(out))
 
@@ -628,6 +648,7 @@ def ingest_rgbd(
     photograph as the reference."""
     from dsgen.ingest import IngestConfig, ingest
 
+    guard.check_folder_out(out, [src])
     meta = ingest(IngestConfig(src=str(src), test=tuple(test or ()), **fields), out)
     counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
     typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")
@@ -647,6 +668,7 @@ def export_rgbd_cmd(
     """Write a rendered data set as RGB-D captures (to mix with captured data, or test ingest)."""
     from dsgen.ingest import export_rgbd
 
+    guard.check_folder_out(out, [dataset])
     n = export_rgbd(dataset, out, colour, exposure, depth_scale)
     typer.echo(f"wrote {n} frames to {out}")
 
@@ -663,14 +685,3 @@ def scenes_list():
     for r, s in scenes:
         desc = get_generator(r.generator).description if r.generator else r.path.name
         typer.echo(f"{r.name:<12} {r.split:<6} {len(s.objects):>7} {s.triangles:>10}  {desc}")
-
-
-def main():
-    from dsgen import stopping
-
-    stopping.install()  # SIGTERM stops as cleanly as Ctrl-C
-    app()
-
-
-if __name__ == "__main__":
-    main()

@@ -234,6 +234,13 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
         state = "stale, its writer is gone" if is_stale(tmp) else "a writer may still run"
         problems.append(f"{tmp.relative_to(ds)}: leftover temporary file ({state})")
     attrs, ref = _layout(meta)
+    spec = get_effect(meta["effect"])
+    if spec.reference != ref.name or set(spec.inputs) - {b.name for b in attrs}:
+        problems.append(
+            f"dataset.json: effect {spec.name!r} reads {', '.join(spec.inputs)} and a "
+            f"{spec.reference} reference; the data set stores {', '.join(b.name for b in attrs)} "
+            f"and a {ref.name} reference"
+        )
     expected = sorted(c for b in attrs for c in b.exr_channels)
     size = tuple(meta["resolution"])[::-1]  # (width, height) -> (H, W); rotations swap them
     splits_of: dict[str, set[str]] = {}
@@ -256,6 +263,7 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
                     f"{key}: images are {sorted(shapes)}, dataset.json says {size} (H, W)"
                 )
             problems += [f"{key}: {p}" for p in check_sample(arrays, reference, ref.name)]
+            problems += [f"{key}: {p}" for p in check_labels(info, meta, split)]
             if stderr is not None and not (np.isfinite(stderr).all() and stderr.min() >= 0):
                 problems.append(f"{key}: stderr is negative or not finite")
             splits_of.setdefault(info.get("source", key), set()).add(split)
@@ -263,6 +271,25 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
         if len(splits) > 1:
             problems.append(f"{base}: base image in several splits ({', '.join(sorted(splits))})")
     return problems
+
+
+def check_labels(info: dict, meta: dict, split: str) -> list[str]:
+    """Where a sample's json and its manifest disagree on what readers act on: the effect,
+    reference, spp of its split, sampler and effect parameters (keys either lacks are skipped:
+    captured and older data)."""
+    params, spp = (meta.get("config") or {}).get("params"), meta["spp"]
+    pairs = {
+        "effect": (info.get("effect"), meta["effect"]),
+        "reference": (info.get("reference"), next(iter(meta["reference"]))),
+        "spp": (info.get("spp"), spp.get(split) if isinstance(spp, dict) else spp),
+        "sampler": (info.get("sampler"), meta.get("sampler")),
+        "effect_params": (info.get("effect_params"), params),
+    }
+    return [
+        f"its json says {name} {mine!r}, dataset.json {theirs!r}"
+        for name, (mine, theirs) in pairs.items()
+        if mine is not None and theirs is not None and mine != theirs
+    ]
 
 
 def iter_samples(ds: Path, meta: dict, problems: list[str] | None = None):
@@ -374,6 +401,21 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     }
 
 
+def labels(meta: dict) -> dict:
+    """What a manifest says of all its samples and readers act on: effect, layout, size, spp,
+    sampler and effect parameters (a merge refuses inputs that differ in any, rather than
+    label samples wrongly: gtao scored radius-3 AO as radius 1)."""
+    return {
+        "effect": meta["effect"],
+        "attributes": meta["attributes"],
+        "reference": meta["reference"],
+        "resolution": meta["resolution"],
+        "spp": meta["spp"],
+        "sampler": meta.get("sampler", "independent"),
+        "effect parameters": (meta.get("config") or {}).get("params"),
+    }
+
+
 def merge(inputs: list[Path], out: Path) -> dict:
     """One data set from several of the same effect and layout: shards copied, keys unique.
     Every input shard is checked against its manifest first; an interrupted merge into `out`
@@ -381,11 +423,12 @@ def merge(inputs: list[Path], out: Path) -> dict:
     metas = [manifest.read(Path(p)) for p in inputs]
     first = metas[0]
     for p, m in zip(inputs, metas, strict=True):
-        for field in ("effect", "attributes", "reference", "resolution"):
-            if m[field] != first[field]:
+        for field, value in labels(m).items():
+            if value != labels(first)[field]:
                 raise ValueError(
-                    f"cannot merge '{p}': its {field} {m[field]!r} differs from "
-                    f"'{inputs[0]}' ({first[field]!r})"
+                    f"cannot merge '{p}': its {field} {value!r} differs from "
+                    f"'{inputs[0]}' ({labels(first)[field]!r}); a merged data set has one "
+                    "label of each for all its samples"
                 )
     out = Path(out)
     if out.exists() and not out.is_dir():

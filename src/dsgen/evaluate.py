@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import json
+import sys
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -23,7 +23,7 @@ from dsgen.loader import ShardDataset, examples
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet, save_png
 from dsgen.schema import ATTRIBUTES, REFERENCES
-from dsgen.storage import exr, manifest
+from dsgen.storage import exr, jsondata, manifest
 from dsgen.storage.shards import atomic_write
 from dsgen.train import load_model, pick_device
 
@@ -85,7 +85,20 @@ def method(name: str, meta: dict, values: dict | None = None, preset: str | None
         raise ValueError(
             f"baseline {name!r} reads {', '.join(missing)}, which '{effect}' data lacks"
         )
-    return Method(spec, make_params(spec, settings))
+    params = make_params(spec, settings)
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, int) and not isinstance(value, bool) and value > MAX_SETTING:
+            raise ValueError(
+                f"baseline {name!r} setting {f.name}={value}: expected at most {MAX_SETTING} "
+                "(the largest preset or ladder rung of any baseline uses 256)"
+            )
+    return Method(spec, params)
+
+
+MAX_SETTING = 1024
+"""The largest integer setting (taps, steps, samples, resolution) a baseline accepts: 4x the
+largest any preset or ladder rung uses, so that a typo cannot run for hours."""
 
 
 def _chunks(items: Iterable, n: int) -> Iterator[list]:
@@ -246,7 +259,7 @@ def evaluate(
     if budgets:
         table["same_time"] = budgets
     run = Path(run)
-    atomic_write(run / f"eval-{split}.json", json.dumps(table, indent=2))
+    atomic_write(run / f"eval-{split}.json", jsondata.dumps(table, indent=2))
     if rows:
         save_png(contact_sheet(rows), run / f"eval-{split}.png")
     return table
@@ -275,7 +288,7 @@ def score_baseline(
         raise ValueError(f"--out '{out}' is a file; expected a folder")
     table, rows = score(ds, split, [m], device=device, images_out=out)
     if out is not None:
-        atomic_write(Path(out) / f"{m.name}-{split}.json", json.dumps(table, indent=2))
+        atomic_write(Path(out) / f"{m.name}-{split}.json", jsondata.dumps(table, indent=2))
         save_png(contact_sheet(rows), Path(out) / f"{m.name}-{split}.png")
     return table
 
@@ -286,13 +299,24 @@ def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     model, layout = net.model, net.layout
     try:
         arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
-    except (RuntimeError, OSError) as e:
+    except (RuntimeError, OSError, ValueError) as e:
         raise ValueError(f"'{attrs_exr}' is not a readable EXR ({e})") from e
     ref_buffer = REFERENCES[layout.reference]
     h, w = next(iter(arrays.values())).shape[:2]
+    # A non-finite input pixel would spread NaN over the whole image through the convolutions:
+    # read it as 0, write 0 there, and say how many there were.
+    bad = ~np.all([np.isfinite(a).all(-1) for a in arrays.values()], axis=0)
+    if bad.any():
+        arrays = {n: np.where(np.isfinite(a), a, 0.0).astype(np.float32) for n, a in arrays.items()}
+        print(
+            f"dsgen: {int(bad.sum())} pixels of '{attrs_exr}' have NaN or Inf inputs; shaded as 0",
+            file=sys.stderr,
+        )
     placeholder = np.zeros((h, w, ref_buffer.channels), np.float32)
-    image = predict(model, layout, arrays, placeholder)
-    atomic_write(Path(out_exr), exr.encode([ref_buffer], {ref_buffer.name: image}))
+    image = np.where(bad[..., None], 0.0, predict(model, layout, arrays, placeholder))
+    atomic_write(
+        Path(out_exr), exr.encode([ref_buffer], {ref_buffer.name: image.astype(np.float32)})
+    )
 
 
 def export_onnx(run: Path, path: Path) -> Path:

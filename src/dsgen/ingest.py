@@ -17,6 +17,7 @@ out of [min_depth, max_depth], at a discontinuity, or where no normal can be for
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -66,8 +67,16 @@ class Intrinsics:
             fx, fy, cx, cy = (float(v) for v in text.split(","))
         except ValueError:
             raise ValueError(f"--intrinsics {text!r}: expected fx,fy,cx,cy in pixels") from None
+        return Intrinsics.checked(fx, fy, cx, cy, f"--intrinsics {text!r}")
+
+    @staticmethod
+    def checked(fx: float, fy: float, cx: float, cy: float, where: str) -> Intrinsics:
+        """Intrinsics with finite values and positive focal lengths (a negative one mirrors
+        the image), else one line naming `where`."""
+        if not all(np.isfinite(v) for v in (fx, fy, cx, cy)):
+            raise ValueError(f"{where}: fx, fy, cx, cy must be finite, got {fx}, {fy}, {cx}, {cy}")
         if not (fx > 0 and fy > 0):
-            raise ValueError(f"--intrinsics {text!r}: focal lengths must be > 0")
+            raise ValueError(f"{where}: focal lengths must be > 0 pixels, got fx {fx}, fy {fy}")
         return Intrinsics(fx, fy, cx, cy)
 
 
@@ -117,13 +126,19 @@ class IngestConfig:
             raise ValueError(f"--split-by must be sequence or frame, got {self.split_by!r}")
         if self.disparity and not (self.baseline and self.baseline > 0):
             raise ValueError("--disparity needs --baseline, metres, > 0")
-        if not 0 < self.min_depth < self.max_depth:
+        if not 0 < self.min_depth < self.max_depth < np.inf:
             raise ValueError(
                 f"--min-depth and --max-depth must be 0 < min < max, got "
                 f"{self.min_depth}, {self.max_depth}"
             )
-        if self.depth_scale is not None and not self.depth_scale > 0:
-            raise ValueError(f"--depth-scale must be > 0, got {self.depth_scale}")
+        if self.depth_scale is not None and not 0 < self.depth_scale < np.inf:
+            raise ValueError(f"--depth-scale must be finite and > 0, got {self.depth_scale}")
+        if not 0 < self.edge < np.inf:
+            raise ValueError(
+                f"--edge must be a share of the depth > 0, got {self.edge} (0.05: a 5 % step)"
+            )
+        if not np.isfinite(self.doffs):
+            raise ValueError(f"--doffs must be finite, got {self.doffs}")
         for name, v in (
             ("--val-fraction", self.val_fraction),
             ("--test-fraction", self.test_fraction),
@@ -196,20 +211,40 @@ TUM_DEPTH_SCALE = 5000.0
 def calibration(cfg: IngestConfig, seq: Path) -> tuple[Intrinsics, float]:
     """A sequence's intrinsics and depth scale: the options, else its (or SRC's)
     intrinsics.json, whose optional depth_scale defaults to TUM's 5000."""
-    found = {}
+    found, where = {}, ""
     for folder in (seq, Path(cfg.src)):
         if (folder / "intrinsics.json").is_file():
-            found = json.loads((folder / "intrinsics.json").read_text())
+            where = str(folder / "intrinsics.json")
+            try:
+                found = json.loads((folder / "intrinsics.json").read_text())
+            except json.JSONDecodeError as e:
+                raise ValueError(f"'{where}' is not valid JSON ({e})") from None
             break
-    scale = cfg.depth_scale or float(found.get("depth_scale", TUM_DEPTH_SCALE))
+    scale = cfg.depth_scale or number(found, "depth_scale", where, TUM_DEPTH_SCALE)
+    if not 0 < scale < np.inf:
+        raise ValueError(
+            f"'{where}': depth_scale must be finite and > 0 units per metre, got {scale}"
+        )
     if cfg.intrinsics:
         return Intrinsics.parse(cfg.intrinsics), scale
     if found:
-        k = Intrinsics(*(float(found[c]) for c in ("fx", "fy", "cx", "cy")))
-        return k, scale
+        values = (number(found, c, where) for c in ("fx", "fy", "cx", "cy"))
+        return Intrinsics.checked(*values, f"'{where}'"), scale
     raise ValueError(
         f"no intrinsics for '{seq}': pass --intrinsics fx,fy,cx,cy or add intrinsics.json"
     )
+
+
+def number(found: dict, key: str, where: str, default: float | None = None) -> float:
+    """found[key] as a float, or one line naming the file and the key."""
+    if key not in found:
+        if default is not None:
+            return default
+        raise ValueError(f"'{where}' lacks {key}; expected fx, fy, cx, cy in pixels")
+    try:
+        return float(found[key])
+    except (TypeError, ValueError):
+        raise ValueError(f"'{where}': {key} {found[key]!r} is not a number") from None
 
 
 def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np.ndarray:
@@ -222,7 +257,13 @@ def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np
         channels = OpenEXR.File(str(path), separate_channels=True).channels()
         raw = np.asarray(next(iter(channels.values())).pixels, np.float64)
     else:
-        raw = np.asarray(Image.open(path), np.float64)
+        with Image.open(path) as image:
+            if not cfg.disparity and image.mode not in ("I;16", "I;16B", "I", "F"):
+                raise ValueError(
+                    f"depth '{path}' is an image of mode {image.mode} (8 bits a channel); "
+                    "expected 16-bit PNG depth in 1 / depth_scale metres, or .exr / .npy in metres"
+                )
+            raw = np.asarray(image, np.float64)
         raw = raw if cfg.disparity else raw / scale
     raw = raw[..., 0] if raw.ndim == 3 else raw
     raw = np.where(np.isfinite(raw), raw, 0.0)
@@ -246,13 +287,21 @@ def fitted_size(w: int, h: int, cfg: IngestConfig) -> tuple[int, int]:
     return w, h
 
 
-def check_frames(by_split: dict[str, list[Frame]], cfg: IngestConfig) -> None:
+def check_frames(by_split: dict[str, list[Frame]], cfg: IngestConfig, calib: dict) -> None:
     """Every frame's colour fits --crop and --res and all come out one size (read from the
-    image headers, before anything is written)."""
+    image headers), and its depth reads (16-bit, or metres) with some pixels in range: all
+    before anything is written (an all-zero depth made empty samples that verify passed)."""
     sizes = {}
     for f in (f for fs in by_split.values() for f in fs):
         with Image.open(f.rgb) as image:
             sizes.setdefault(fitted_size(*image.size, cfg), f.rgb)
+        depth = read_depth(f.depth, cfg, *calib[f.sequence])
+        if not ((depth >= cfg.min_depth) & (depth <= cfg.max_depth)).any():
+            raise ValueError(
+                f"depth '{f.depth}' has no pixel between --min-depth {cfg.min_depth} and "
+                f"--max-depth {cfg.max_depth} m (largest {depth.max():.4g} m); expected a "
+                "capture with surface pixels (check --depth-scale)"
+            )
     if len(sizes) > 1:
         shown = ", ".join(f"{w}x{h} ({path.name})" for (w, h), path in sizes.items())
         raise ValueError(f"frames come out in different sizes: {shown}; use --crop or --res")
@@ -402,7 +451,7 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     by_split = splits_of(cfg, seqs)
     if not any(by_split.values()):
         raise ValueError(f"'{src}' holds no matching colour and depth frames")
-    check_frames(by_split, cfg)
+    check_frames(by_split, cfg, intrinsics)
     command = json.loads(json.dumps({**asdict(cfg), "src": str(src.resolve())}))  # as stored
     claim(out, MARKER, command, "ingest")
     tasks = []
@@ -416,13 +465,23 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     todo = {rel: v for rel, v in shards.items() if not (out / rel).exists()}
     total = sum(len(fs) for _, fs in shards.values())
     done = total - sum(len(fs) for _, fs in todo.values())
-    with Bar(f"ingest -> {out}", total, "frames", done, show_progress) as bar:
-        for rel, (split, fs) in todo.items():
-            with ShardWriter(out / rel) as writer:
-                for f in fs:
-                    s = sample_of(f, split, cfg, intrinsics[f.sequence])
-                    writer.write(s.key, s.members(STORED, REFERENCES["RGB"]))
-                    bar.advance()
+    try:
+        with Bar(f"ingest -> {out}", total, "frames", done, show_progress) as bar:
+            for rel, (split, fs) in todo.items():
+                with ShardWriter(out / rel) as writer:
+                    for f in fs:
+                        s = sample_of(f, split, cfg, intrinsics[f.sequence])
+                        writer.write(s.key, s.members(STORED, REFERENCES["RGB"]))
+                        bar.advance()
+    except Exception:  # a failure before any shard was whole leaves nothing to resume
+        if not any((out / rel).exists() for rel in shards):
+            (out / MARKER).unlink(missing_ok=True)  # so the corrected command may start
+            for folder in sorted(out.rglob("*"), reverse=True):  # the empty split folders
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if empty
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     remove_stale(out)
     _, members = next(read_samples(out / next(iter(shards))))  # the size the frames have
     camera = json.loads(members["json"])["camera"]
@@ -458,6 +517,9 @@ def export_rgbd(
     buffer `colour`, or 'reference') as 8-bit sRGB, Ds as 16-bit PNG in 1 / depth_scale m,
     intrinsics.json; the number of frames written."""
     ds, out = Path(ds), Path(out)
+    for name, value in (("--exposure", exposure), ("--depth-scale", depth_scale)):
+        if not 0 < value < np.inf:
+            raise ValueError(f"{name} must be finite and > 0, got {value}")
     meta = manifest.read(ds)
     manifest.check_shards(ds, meta)
     if colour != "reference" and colour not in meta["attributes"]:

@@ -36,14 +36,35 @@ def signal_name(e: BaseException) -> str:
     return e.name if isinstance(e, Stopped) else "SIGINT"
 
 
+_noted: list[str] = []
+"""The stop signals that arrived, kept: a library's `except BaseException` around an import
+(trimesh has several) swallows the exception, never the note."""
+
+
 def _raise(signum, frame) -> None:
-    raise Stopped(signal.Signals(signum).name)
+    name = signal.Signals(signum).name
+    _noted.append(name)
+    raise Stopped(name)
 
 
-def install() -> None:
-    """SIGTERM raises Stopped in the main thread (a no-op outside it)."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise)
+def install(interrupt: bool = False) -> None:
+    """SIGTERM (with `interrupt`, SIGINT too, unless it was ignored when the process started,
+    as for a background job of a script) raises Stopped in the main thread and is noted for
+    `check` (a no-op outside the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    signal.signal(signal.SIGTERM, _raise)
+    if interrupt and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _raise)
+
+
+def check() -> None:
+    """Raise Stopped if a stop signal arrived, even one whose exception something swallowed:
+    every whole-file write (`atomic_write`: manifests, configs, markers, merged shards) and the
+    end of every command call it, so a swallowed stop is honoured before more is written. A
+    shard's samples in flight are not checked: a stop lets the sample being encoded finish."""
+    if _noted:
+        raise Stopped(_noted[0])
 
 
 class Requests:

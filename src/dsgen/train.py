@@ -27,7 +27,7 @@ from dsgen.losses import dssim, get_loss
 from dsgen.model import INITS, DeepShader, check_shape, parameter_count
 from dsgen.progress import Bar
 from dsgen.stopping import Interrupted, Requests
-from dsgen.storage import manifest
+from dsgen.storage import jsondata, manifest
 from dsgen.storage.shards import atomic_write
 
 OPTIMISERS = ("adam", "adadelta", "sgd")
@@ -317,7 +317,7 @@ class Log:
         )
 
     def write(self, row: dict) -> None:
-        self.jsonl.write(json.dumps(row) + "\n")
+        self.jsonl.write(jsondata.dumps(row) + "\n")
         self.jsonl.flush()
         new = not self.csv_path.exists()
         with open(self.csv_path, "a", newline="") as f:
@@ -403,6 +403,16 @@ def load_checkpoint(run: Path, device: str | torch.device = "cpu") -> dict:
         raise ValueError(f"'{path}' is damaged or not a checkpoint ({first})") from e
     if not isinstance(state, dict) or {"model", "optimiser", "step", "config"} - state.keys():
         raise ValueError(f"'{path}' is not a dsgen checkpoint (needs model, step and config)")
+    bad = sum(
+        int((~torch.isfinite(t)).sum())
+        for t in state["model"].values()
+        if torch.is_tensor(t) and t.is_floating_point()
+    )
+    if bad:
+        raise ValueError(
+            f"'{path}' holds {bad} non-finite weights (NaN or Inf); expected a trained network "
+            "(train again, or resume from a checkpoint before it diverged)"
+        )
     return state
 
 

@@ -194,15 +194,26 @@ def resolve_scenes(names: tuple[str, ...]) -> list[Recipe]:
     """Recipes for a --scenes list: built-in names, 'train', 'test', 'all' and recipe paths."""
     builtin = builtin_recipes()
     out: dict[str, Recipe] = {}
+
+    def add(recipe: Recipe) -> None:
+        """One recipe per scene name: samples are keyed and seeded by it."""
+        known = out.setdefault(recipe.name, recipe)
+        if Path(known.path).resolve() != Path(recipe.path).resolve():
+            raise SceneError(
+                f"scene name {recipe.name!r} of '{recipe.path}' is also the name of "
+                f"'{known.path}'; expected names unique within a render (rename one recipe)"
+            )
+
     for name in names:
         name = name.strip()
         if name in ("all", "train", "test"):
-            out.update({r.name: r for r in builtin.values() if name in ("all", r.split)})
+            for r in builtin.values():
+                if name in ("all", r.split):
+                    add(r)
         elif name in builtin:
-            out[name] = builtin[name]
+            add(builtin[name])
         elif name.endswith(".toml") or Path(name).exists():
-            recipe = parse(Path(name))
-            out[recipe.name] = recipe
+            add(parse(Path(name)))
         else:
             raise SceneError(
                 f"unknown scene {name!r}; known: train, test, all, {', '.join(builtin)} "

@@ -40,11 +40,39 @@ def input_files(params: dict) -> dict[str, dict]:
 
 
 def check_out(out: Path) -> None:
-    """Refuse an output path that exists and is not a folder."""
+    """Refuse an output path that is a file, or a folder holding anything but a render (its
+    render.json): a merged, ingested or foreign folder is never written into."""
     if out.exists() and not out.is_dir():
         raise ValueError(
             f"--out '{out}' is a file; expected a folder (new or a data set to resume)"
         )
+    if out.is_dir() and not (out / "render.json").is_file():
+        found = sorted(p.name for p in out.iterdir())
+        if found:
+            shown = ", ".join(found[:4]) + (", ..." if len(found) > 4 else "")
+            raise ValueError(
+                f"--out '{out}' holds {shown} but no render.json: not a render of dsgen's; "
+                "expected a new or empty folder, or a render to resume"
+            )
+
+
+def recorded(out: Path, job: Job) -> dict[str, str]:
+    """The sha256 that an existing dataset.json recorded per shard (none: {}), after refusing
+    one that lists shards this render's tasks do not make (augmented in place, merged into):
+    rewriting it would drop them."""
+    path = out / manifest.MANIFEST
+    if not path.is_file():
+        return {}
+    meta = manifest.read(out, strict=False, any_format=True)
+    own = {t.shard for t in job.tasks}
+    foreign = sorted(e["path"] for e in meta["shards"] if e["path"] not in own)
+    if foreign:
+        raise ValueError(
+            f"'{path}' lists {len(foreign)} shards this render does not make ({foreign[0]}, "
+            "...: augmented or merged into); rendering would drop them from it; expected a "
+            "render's own folder"
+        )
+    return {e["path"]: e["sha256"] for e in meta["shards"]}
 
 
 def select(tasks: list[Task], task_index: int | None, num_tasks: int | None) -> list[Task]:
@@ -76,6 +104,7 @@ def render_dataset(
     out = Path(out)
     check_out(out)
     job = resolve(cfg)
+    recorded(out, job)
     check_executor(executor, workers)
     workers = workers or 1
     mine = select(tasks or list(job.tasks), task_index, num_tasks)
@@ -180,6 +209,7 @@ def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = Non
     if not (out / "render.json").is_file():
         raise ValueError(f"'{out}' holds no render (no render.json); nothing to finalize")
     check_config(out, job.cfg)
+    hashes = recorded(out, job)
     remove_stale(out)
     variant = ", ".join(sorted(variants)) if variants else backend.variant()
     shards = {t.shard: t.count for t in job.tasks}
@@ -194,4 +224,5 @@ def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = Non
         versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
         files=input_files(job.cfg.params),
         noise=manifest.relative_noise(out, done) if job.cfg.noise else None,
+        recorded=hashes,
     )

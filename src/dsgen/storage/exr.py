@@ -4,7 +4,12 @@ rather than as infinity."""
 
 from __future__ import annotations
 
+import contextlib
 import io
+import os
+import sys
+import tempfile
+import threading
 
 import numpy as np
 import OpenEXR
@@ -43,10 +48,49 @@ def encode(buffers: list[Buffer], arrays: dict[str, np.ndarray], half: bool = Tr
     return out.getvalue()
 
 
+_local = threading.local()
+
+
+def _held():
+    """This thread's file for what C code writes to stderr while an EXR is read."""
+    if not hasattr(_local, "err"):
+        _local.err = tempfile.TemporaryFile()
+    return _local.err
+
+
+def _read(data: bytes, header_only: bool = False) -> OpenEXR.File:
+    """The OpenEXR file of `data`. What the library prints of a damaged file (a warning on
+    Python's stdout, errors on C's stderr) becomes one ValueError's text instead of lines on the
+    terminal; anything else written meanwhile (another thread's) is passed on."""
+    said, failure = io.StringIO(), ""
+    err = _held()
+    err.seek(0)
+    err.truncate()
+    saved = os.dup(2)
+    os.dup2(err.fileno(), 2)
+    try:
+        with contextlib.redirect_stdout(said):
+            f = OpenEXR.File(io.BytesIO(data), separate_channels=True, header_only=header_only)
+            ok = bool(f.parts)
+    except RuntimeError as e:
+        ok, failure = False, str(e)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    err.seek(0)
+    caught = err.read().decode(errors="replace")
+    if ok:  # not the library's: another thread's output, passed on
+        sys.stdout.write(said.getvalue())
+        sys.stderr.write(caught)
+        return f
+    text = said.getvalue() + caught + failure
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    raise ValueError(f"damaged EXR ({lines[-1] if lines else 'unreadable'})")
+
+
 def decode(buffers: list[Buffer], data: bytes) -> dict[str, np.ndarray]:
     """(H, W, C) float32 arrays per buffer from EXR bytes written by `encode`."""
-    f = OpenEXR.File(io.BytesIO(data), separate_channels=True)
-    channels = f.channels()
+    channels = _read(data).channels()
     out = {}
     for b in buffers:
         missing = [c for c in b.exr_channels if c not in channels]
@@ -60,5 +104,5 @@ def decode(buffers: list[Buffer], data: bytes) -> dict[str, np.ndarray]:
 
 def channel_list(data: bytes) -> list[str]:
     """The channel names stored in EXR bytes (header only)."""
-    header = OpenEXR.File(io.BytesIO(data), separate_channels=True, header_only=True).header()
+    header = _read(data, header_only=True).header()
     return [c.name for c in header["channels"]]

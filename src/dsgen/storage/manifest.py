@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 from dsgen.schema import SPLITS, Buffer
+from dsgen.storage import jsondata
 from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, read_samples, sha256
 
 MANIFEST = "dataset.json"
@@ -26,7 +27,7 @@ def per_split(entries: list[dict]) -> dict[str, int]:
 
 def save(out: Path, manifest: dict) -> None:
     """Write `manifest` as the dataset.json of `out`, atomically."""
-    atomic_write(out / MANIFEST, json.dumps(manifest, indent=2))
+    atomic_write(out / MANIFEST, jsondata.dumps(manifest, indent=2))
 
 
 def write(
@@ -40,10 +41,13 @@ def write(
     versions: dict[str, str],
     files: dict[str, dict] | None = None,
     noise: dict[str, float] | None = None,
+    recorded: dict[str, str] | None = None,
 ) -> dict:
     """Write the manifest for the complete shards among `shards` (paths relative to `out`, with
     the samples each must hold); a shard with another count is damaged and refused. `noise`:
-    each split's relative noise (`relative_noise`), where references store their errors."""
+    each split's relative noise (`relative_noise`), where references store their errors.
+    `recorded`: the sha256 an earlier manifest of `out` gave each shard; a shard that differs
+    from it is damaged and refused, never re-hashed into looking healthy."""
     entries, missing = [], []
     for rel, count in shards.items():
         path = out / rel
@@ -54,7 +58,13 @@ def write(
                     f"shard '{path}' holds {found} samples, expected {count}: "
                     "damaged; delete it and render again"
                 )
-            entries.append({"path": rel, "samples": count, "sha256": sha256(path)})
+            digest = sha256(path)
+            if rel in (recorded or {}) and recorded[rel] != digest:
+                raise DamagedShard(
+                    f"shard '{path}' differs from the sha256 {MANIFEST} recorded: damaged; "
+                    "delete it and render again (nothing was rewritten)"
+                )
+            entries.append({"path": rel, "samples": count, "sha256": digest})
         else:
             missing.append(rel)
     manifest = {

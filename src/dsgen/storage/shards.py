@@ -18,6 +18,8 @@ import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from dsgen import stopping
+
 TMP_SUFFIX = ".tmp"
 _OWNED = re.compile(r"\.[0-9a-f]{12}\.(?P<pid>\d+)@(?P<host>[^/]+)\.tmp$")
 
@@ -141,12 +143,15 @@ def atomic_write(path: Path, data: bytes | str) -> None:
     """Write a whole file under a temporary name and rename it into place: a reader (or a
     crash) sees the old file or the new one, never a part."""
     path = Path(path)
+    stopping.check()  # a stop whose exception a library swallowed still stops us here
     if not path.parent.is_dir():
         raise ValueError(f"'{path}': its folder '{path.parent}' does not exist")
     tmp = owned_tmp(path)
     try:
         tmp.write_bytes(data.encode() if isinstance(data, str) else data)
         durable_replace(tmp, path)
+    except OSError as e:  # name the file the user asked for, not our temporary
+        raise OSError(e.errno, e.strerror, str(path)) from e
     finally:
         tmp.unlink(missing_ok=True)
 
