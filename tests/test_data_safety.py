@@ -282,6 +282,10 @@ def spoil(capture: Path, case: str) -> None:
     elif case == "all-zero depth":
         for path in (seq / "depth").glob("*.png"):
             Image.fromarray(np.zeros((48, 48), np.uint16)).save(path)
+    elif case == "intrinsics not json":
+        (seq / "intrinsics.json").write_text("{fx: 50")
+    elif case == "fx a word":
+        (seq / "intrinsics.json").write_text(json.dumps({**calib, "fx": "fifty"}))
     elif case in ("fx nan", "fx negative", "depth_scale 0", "no fy"):
         key, value = {"fx nan": ("fx", "nan"), "fx negative": ("fx", -50.0),
                       "depth_scale 0": ("depth_scale", 0), "no fy": ("fy", None)}[case]  # fmt: skip
@@ -301,6 +305,8 @@ def spoil(capture: Path, case: str) -> None:
         ("fx negative", (), "focal lengths must be > 0 pixels, got fx -50.0"),
         ("depth_scale 0", (), "depth_scale must be finite and > 0"),
         ("no fy", (), "lacks fy; expected fx, fy, cx, cy"),
+        ("intrinsics not json", (), "intrinsics.json' is not valid JSON"),
+        ("fx a word", (), "fx 'fifty' is not a number"),
         ("edge -1", ("--edge", "-1"), "--edge must be a share of the depth > 0, got -1.0"),
         ("max-depth inf", ("--max-depth", "inf"), "0 < min < max"),
     ],
