@@ -403,3 +403,20 @@ def test_a_damaged_exr_is_one_line_without_the_librarys_text(folders):
     result = cli("stats", ds)
     one_line_error(result, "damaged EXR (", progress=True)
     assert "Warning" not in result.output and "EXR_ERR" in result.output
+
+
+def test_preview_and_baseline_write_only_into_their_own_folders(folders, tmp_path):
+    """A folder holding a user's file is refused (preview wrote train.png over anyone's); a
+    folder of their own earlier output is written over, as a rerun expects."""
+    ds, _ = folders
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "train.png").write_bytes(b"a user's picture")
+    (mine / "notes.txt").write_text("mine")
+    before = snapshot(mine)
+    one_line_error(cli("preview", ds, "--out", mine), "holds notes.txt, which preview does not")
+    one_line_error(cli("baseline", ds, "--method", "gtao", "--out", mine), "which baseline does")
+    assert snapshot(mine) == before
+    for args in (("preview", ds, "--out", tmp_path / "pv"),
+                 ("baseline", ds, "--method", "gtao", "--out", tmp_path / "bl")):  # fmt: skip
+        assert cli(*args).exit_code == 0 and cli(*args).exit_code == 0  # a rerun over itself

@@ -253,10 +253,12 @@ def preview(
     out: Annotated[Path | None, opt("Folder for the PNGs (default: DATASET/preview).")] = None,
 ):
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
+    from dsgen.preview import SHEETS
     from dsgen.preview import preview as make
 
     if out is not None:
         guard.check_folder_out(out, [dataset])
+        guard.check_folder_owned(out, lambda name: name in SHEETS, "preview")
     paths = make(dataset, samples, out)
     for p in paths:
         typer.echo(str(p))
@@ -497,12 +499,13 @@ def baseline_cmd(
     device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
-    from dsgen.evaluate import method, score_baseline
+    from dsgen.evaluate import baseline_output, method, score_baseline
     from dsgen.storage import manifest
 
     meta = manifest.read(dataset)
     if out is not None:
         guard.check_folder_out(out, [dataset])
+        guard.check_folder_owned(out, baseline_output, "baseline")
     m = method(method_name, meta, parse_params(param or []), preset)
     table = score_baseline(dataset, split, m, out, device)
     typer.echo(f"{m.name} on {dataset} ({split}): {_settings(table['methods'][m.name])}")

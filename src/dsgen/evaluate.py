@@ -16,13 +16,13 @@ import numpy as np
 import torch
 
 from dsgen import timing
-from dsgen.baselines import BaselineSpec, Frame, get_baseline
+from dsgen.baselines import BASELINES, BaselineSpec, Frame, get_baseline
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout, make_params
 from dsgen.loader import ShardDataset, examples
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet, save_png
-from dsgen.schema import ATTRIBUTES, REFERENCES
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, jsondata, manifest
 from dsgen.storage.shards import atomic_write
 from dsgen.train import load_model, pick_device
@@ -277,6 +277,16 @@ def check_data(layout: Layout, ds: Path, run: Path) -> None:
     missing = [n for n in layout.inputs if n not in meta["attributes"]]
     if missing:
         raise ValueError(f"'{ds}' lacks the network's inputs {', '.join(missing)}")
+
+
+def baseline_output(name: str) -> bool:
+    """Whether `name` is a file `score_baseline` writes into its folder: <key>.<method>.exr,
+    or the <method>-<split>.json table and .png sheet."""
+    stem, _, ext = name.rpartition(".")
+    if ext == "exr":
+        return stem.rpartition(".")[2] in BASELINES
+    method, _, split = stem.rpartition("-")
+    return ext in ("json", "png") and method in BASELINES and split in SPLITS
 
 
 def score_baseline(

@@ -14,6 +14,8 @@ from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write, read_samples
 
 TILE = 160
+SHEETS = {f"{split}.png" for split in SPLITS}
+"""The files `preview` writes into its folder: one contact sheet per split."""
 LABEL = 14
 
 
@@ -123,7 +125,7 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
             if len(rows) >= n:
                 break
         if rows:
-            path = out / f"{split}.png"
+            path = out / f"{split}.png"  # one of SHEETS
             save_png(contact_sheet(rows), path)
             written.append(path)
     return written

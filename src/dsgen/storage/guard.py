@@ -39,3 +39,17 @@ def check_folder_out(out: Path, reads: Iterable[Path], flag: str = "--out") -> N
                 f"{flag} '{out}' {'is' if source == target else 'holds'} the input '{read}' "
                 "this command reads; expected a folder outside it"
             )
+
+
+def check_folder_owned(out: Path, owns, command: str, flag: str = "--out") -> None:
+    """Refuse an existing output folder holding a file that `command` does not write
+    (`owns(name)` False): it works in a new or empty folder, or over its own earlier output."""
+    folder = Path(out)
+    if not folder.is_dir():
+        return
+    foreign = sorted(p.name for p in folder.iterdir() if not owns(p.name))
+    if foreign:
+        raise ValueError(
+            f"{flag} '{out}' holds {foreign[0]}, which {command} does not write; expected a new "
+            f"or empty folder, or one of {command}'s earlier outputs"
+        )
