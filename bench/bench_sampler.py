@@ -199,73 +199,83 @@ def measure_mb(size: int) -> dict:
     return out
 
 
-def defaults_table(results: dict) -> list[str]:
-    lines = [
-        "Default train / test spp: RMSE before the sampler (independent) and now (sobol)",
-        "",
-        "| effect | scene | before: spp, RMSE train / test | now: spp, RMSE train / test |",
-        "| --- | --- | --- | --- |",
+def markdown(columns: list[str], rows: list[list[str]], title: str = "") -> list[str]:
+    """A Markdown table's lines, under a title line and a blank one where there is a title."""
+    return [
+        *([title, ""] if title else []),
+        "| " + " | ".join(columns) + " |",
+        "|" + " --- |" * len(columns),
+        *("| " + " | ".join(row) + " |" for row in rows),
     ]
-    for effect, rows in results.items():
-        for scene, r in rows.items():
-            cells = []
-            for when in ("before", "now"):
-                d = r["defaults"][when]
-                spps = " / ".join(str(s) for s in d)
-                cells.append(f"{spps}: {' / '.join(f'{v:.4f}' for v in d.values())}")
-            lines.append(f"| {effect} | {scene} | {cells[0]} | {cells[1]} |")
-    return lines
+
+
+def per_view(results: dict, cells) -> list[list[str]]:
+    """One row per (effect, scene): its names, then `cells(effect, row)`."""
+    return [
+        [effect, scene, *cells(effect, r)]
+        for effect, rows in results.items()
+        for scene, r in rows.items()
+    ]
+
+
+def defaults_table(results: dict) -> list[str]:
+    def cells(effect, r):
+        return [
+            f"{' / '.join(str(s) for s in d)}: {' / '.join(f'{v:.4f}' for v in d.values())}"
+            for d in (r["defaults"]["before"], r["defaults"]["now"])
+        ]
+
+    return markdown(
+        ["effect", "scene", "before: spp, RMSE train / test", "now: spp, RMSE train / test"],
+        per_view(results, cells),
+        "Default train / test spp: RMSE before the sampler (independent) and now (sobol)",
+    )
 
 
 def noise_table(results: dict) -> list[str]:
-    lines = [
+    def cells(effect, r):
+        n = r["noise64"]
+        return [
+            f"{r['rmse']['sobol'][64]:.4f} / {n['rmse']:.4f}",
+            f"{n['mse_ratio']:.2f}",
+            f"{n['stderr_over_error']:.2f}",
+        ]
+
+    return markdown(
+        ["effect", "scene", "RMSE one net / replicates", "MSE ratio", "RMS stored stderr / RMSE"],
+        per_view(results, cells),
         f"--noise at 64 spp, sobol: {NOISE_REPLICATES} replicates of {64 // NOISE_REPLICATES}",
-        "",
-        "| effect | scene | RMSE one net / replicates | MSE ratio | RMS stored stderr / RMSE |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for effect, rows in results.items():
-        for scene, r in rows.items():
-            n = r["noise64"]
-            lines.append(
-                f"| {effect} | {scene} | {r['rmse']['sobol'][64]:.4f} / {n['rmse']:.4f} | "
-                f"{n['mse_ratio']:.2f} | {n['stderr_over_error']:.2f} |"
-            )
-    return lines
+    )
 
 
 def mb_table(mb: dict) -> list[str]:
-    lines = [
-        f"mb, courtyard: shutter instants against 1024 ({mb['moving_pixels']} pixels move)",
-        "",
-        "| instants | RMSE, all pixels | RMSE, moving pixels | s per view |",
-        "| --- | --- | --- | --- |",
+    rows = [
+        [str(t), f"{r['rmse']:.5f}", f"{r['rmse_moving']:.5f}", f"{r['seconds']:.2f}"]
+        for t, r in mb["rows"].items()
     ]
-    for times, r in mb["rows"].items():
-        lines.append(f"| {times} | {r['rmse']:.5f} | {r['rmse_moving']:.5f} | {r['seconds']:.2f} |")
-    return lines
+    return markdown(
+        ["instants", "RMSE, all pixels", "RMSE, moving pixels", "s per view"],
+        rows,
+        f"mb, courtyard: shutter instants against 1024 ({mb['moving_pixels']} pixels move)",
+    )
 
 
 def table(results: dict) -> list[str]:
-    lines = [
-        "| effect | scene | RMSE independent 16 / 64 / 256 | RMSE sobol 16 / 64 / 256 | "
-        "factor at 64 (target) | worst 1 % share at 64, ind. / sobol | s per view at 64, "
-        "ind. / sobol (ratio) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for effect, rows in results.items():
-        for scene, r in rows.items():
-            ind, sob = r["rmse"]["independent"], r["rmse"]["sobol"]
-            target = TARGETS.get(effect)
-            lines.append(
-                f"| {effect} | {scene} | {' / '.join(f'{ind[s]:.4f}' for s in SPPS)} | "
-                f"{' / '.join(f'{sob[s]:.4f}' for s in SPPS)} | {r['factor64']:.2f}"
-                f"{f' (>= {target})' if target else ''} | "
-                f"{r['worst1']['independent'][64]:.0%} / {r['worst1']['sobol'][64]:.0%} | "
-                f"{r['seconds64']['independent']:.3f} / {r['seconds64']['sobol']:.3f} "
-                f"({r['seconds64']['sobol'] / r['seconds64']['independent']:.2f}) |"
-            )
-    return lines
+    def cells(effect, r):
+        ind, sob, t = r["rmse"]["independent"], r["rmse"]["sobol"], r["seconds64"]
+        target = TARGETS.get(effect)
+        return [
+            " / ".join(f"{ind[s]:.4f}" for s in SPPS),
+            " / ".join(f"{sob[s]:.4f}" for s in SPPS),
+            f"{r['factor64']:.2f}" + (f" (>= {target})" if target else ""),
+            f"{r['worst1']['independent'][64]:.0%} / {r['worst1']['sobol'][64]:.0%}",
+            f"{t['independent']:.3f} / {t['sobol']:.3f} ({t['sobol'] / t['independent']:.2f})",
+        ]
+
+    columns = ["effect", "scene", "RMSE independent 16 / 64 / 256", "RMSE sobol 16 / 64 / 256"]
+    columns += ["factor at 64 (target)", "worst 1 % share at 64, ind. / sobol"]
+    columns += ["s per view at 64, ind. / sobol (ratio)"]
+    return markdown(columns, per_view(results, cells))
 
 
 def main() -> None:

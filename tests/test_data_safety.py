@@ -309,6 +309,9 @@ def spoil(capture: Path, case: str) -> None:
         ("fx a word", (), "fx 'fifty' is not a number"),
         ("edge -1", ("--edge", "-1"), "--edge must be a share of the depth > 0, got -1.0"),
         ("max-depth inf", ("--max-depth", "inf"), "0 < min < max"),
+        ("doffs nan", ("--doffs", "nan"), "--doffs must be finite, got nan"),
+        ("depth-scale inf", ("--depth-scale", "inf"), "--depth-scale must be finite and > 0"),
+        ("intrinsics nan", ("--intrinsics", "nan,50,23.5,23.5"), "must be finite, got nan"),
     ],
 )
 def test_ingest_refuses_nonsense_before_writing(capture, tmp_path, case, extra, message):
@@ -420,3 +423,18 @@ def test_preview_and_baseline_write_only_into_their_own_folders(folders, tmp_pat
     for args in (("preview", ds, "--out", tmp_path / "pv"),
                  ("baseline", ds, "--method", "gtao", "--out", tmp_path / "bl")):  # fmt: skip
         assert cli(*args).exit_code == 0 and cli(*args).exit_code == 0  # a rerun over itself
+
+
+def test_estimate_noise_refuses_replicates_that_do_not_split_the_spp(mi):
+    """The renderer's own check, for callers that skip RenderConfig's: one line naming spp."""
+    from dsgen.camera import Camera, look_at
+    from dsgen.render.estimate import estimate_noise
+    from dsgen.render.integrators.ao import ao_radiance
+
+    scene = mi.load_dict({"type": "scene"})
+    camera = Camera(look_at([0, 2, 3], [0, 0, 0]), 50.0, 8, 8)
+    radiance = ao_radiance(scene, 1.0, True)
+    with pytest.raises(ValueError, match="spp a multiple of 4, got 6"):
+        estimate_noise(camera, scene, radiance, 6, 0, 4)
+    image, stderr = estimate_noise(camera, scene, radiance, 8, 0, 4)
+    assert (image == 1).all() and (stderr == 0).all()  # nothing occludes an empty scene

@@ -421,13 +421,13 @@ def merge(inputs: list[Path], out: Path) -> dict:
     Every input shard is checked against its manifest first; an interrupted merge into `out`
     resumes (its `merge.json`), anything else in `out` is refused."""
     metas = [manifest.read(Path(p)) for p in inputs]
-    first = metas[0]
+    first, want = metas[0], labels(metas[0])
     for p, m in zip(inputs, metas, strict=True):
         for field, value in labels(m).items():
-            if value != labels(first)[field]:
+            if value != want[field]:
                 raise ValueError(
                     f"cannot merge '{p}': its {field} {value!r} differs from "
-                    f"'{inputs[0]}' ({labels(first)[field]!r}); a merged data set has one "
+                    f"'{inputs[0]}' ({want[field]!r}); a merged data set has one "
                     "label of each for all its samples"
                 )
     out = Path(out)

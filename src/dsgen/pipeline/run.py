@@ -104,7 +104,7 @@ def render_dataset(
     out = Path(out)
     check_out(out)
     job = resolve(cfg)
-    recorded(out, job)
+    recorded(out, job)  # for its refusal only, before any work; finalize uses the hashes
     check_executor(executor, workers)
     workers = workers or 1
     mine = select(tasks or list(job.tasks), task_index, num_tasks)
