@@ -50,7 +50,8 @@ bench: setup
 	cd bench && ../$(PY) bench_ao.py && ../$(PY) bench_effects.py && ../$(PY) bench_train.py \
 		&& ../$(PY) bench_scale.py \
 		&& ../$(PY) bench_baselines.py && ../$(PY) bench_assets.py && ../$(PY) bench_rays.py \
-		&& ../$(PY) bench_blender.py && ../$(PY) bench_versions.py && ../$(PY) bench_sampler.py
+		&& ../$(PY) bench_blender.py && ../$(PY) bench_versions.py && ../$(PY) bench_sampler.py \
+		&& ../$(PY) bench_threads.py
 
 # ruff check and format check.
 lint: setup

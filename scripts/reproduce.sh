@@ -11,6 +11,7 @@ profile=${2:-cpu}
 dsgen=${DSGEN:-.venv/bin/dsgen}
 data=${DATA:-data/reproduce/$profile/$effect}
 run=${RUN:-data/reproduce/$profile/runs/$effect}
+holdout=${HOLDOUT:-data/reproduce/$profile/holdout/$effect}
 
 case "$profile" in
 quick)  # 10 train scenes x 8 views at 128 px, 300 steps
@@ -19,7 +20,7 @@ quick)  # 10 train scenes x 8 views at 128 px, 300 steps
     ;;
 cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; the default recipe
     render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
-    train=(--steps 64000 --batch-size 8)
+    train=(--steps 64000 --batch-size 8 --val-every 2000 --val-batches 64)
     ;;
 paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
     render=(--views 1000 --test-views 250)
@@ -31,7 +32,11 @@ paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k ite
     ;;
 esac
 
+# The network is chosen on val (best.pt), scored once on the test scenes and once on a held-out
+# set of them rebuilt from other seeds, which nothing was tuned on.
 "$dsgen" render --effect "$effect" "${render[@]}" --out "$data"
+"$dsgen" render --effect "$effect" "${render[@]}" --scenes test --holdout --out "$holdout"
 "$dsgen" train "$data" --out "$run" "${train[@]}" --resume
 "$dsgen" evaluate "$run" "$data" --split test --baseline all --same-time --device auto
+"$dsgen" evaluate "$run" "$holdout" --split test --baseline all --same-time --device auto
 "$dsgen" report "$run"

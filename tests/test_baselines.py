@@ -169,14 +169,42 @@ def _sleeper() -> BaselineSpec:
     return BaselineSpec("sleep", "ao", "-", "sleeps", SleepParams, shade, ("mask",), {}, ladder)
 
 
+def _sleep(ms: float):
+    return lambda: time.sleep(ms / 1e3)
+
+
 def test_same_time_picks_the_dearest_setting_within_budget(test_sets):
     frame, _ = _frame(test_sets["ao"], 1)
-    got = timing.same_time(_sleeper(), SleepParams(), frame, budget_ms=100.0)
-    assert got["params"] == {"ms": 60.0} and got["within_budget"]
-    assert got["ms"] <= 100.0 and [r["params"]["ms"] for r in got["ladder"]] == [5, 20, 60, 200]
-    none = timing.same_time(_sleeper(), SleepParams(), frame, budget_ms=1.0)
-    assert none["params"] == {"ms": 5.0} and not none["within_budget"]
-    assert len(none["ladder"]) == 1  # dearer settings are not timed once one is over
+    spec = _sleeper()
+    got = timing.same_time(_sleep(100), {"sleep": (spec, SleepParams())}, frame, rounds=3)
+    assert 100 <= got["network_ms"] < 130
+    m = got["methods"]["sleep"]
+    assert m["params"] == {"ms": 60.0} and m["within_budget"] and m["ms"] <= got["network_ms"]
+    assert [r["params"]["ms"] for r in m["ladder"]] == [5, 20, 60, 200]
+    none = timing.same_time(_sleep(1), {"sleep": (spec, SleepParams())}, frame, rounds=3)
+    m = none["methods"]["sleep"]
+    assert m["params"] == {"ms": 5.0} and not m["within_budget"]
+    assert len(m["ladder"]) == 1  # dearer settings are not timed once one is over
+
+
+def test_same_time_takes_medians_of_interleaved_rounds(test_sets):
+    """A network call slowed once (the machine busy for a moment) moves neither its time nor the
+    choice; every walked setting is timed once per round, beside the network."""
+    frame, _ = _frame(test_sets["ao"], 1)
+    calls: list[float] = []
+    pauses = iter([30, 30, 400, 30, 30, 30])  # warm-up, first pass, then rounds: one spike
+
+    def network():
+        calls.append(time.perf_counter())
+        time.sleep(next(pauses) / 1e3)
+
+    spec = _sleeper()
+    got = timing.same_time(network, {"sleep": (spec, SleepParams())}, frame, rounds=5)
+    assert len(calls) == 6 and 30 <= got["network_ms"] < 60
+    m = got["methods"]["sleep"]
+    assert m["params"] == {"ms": 20.0} and m["within_budget"]
+    assert [r["params"]["ms"] for r in m["ladder"]] == [5, 20, 60]
+    assert got["busy_cores"] >= 0
 
 
 def test_timing_frame_keeps_positions_on_their_pixels(test_sets):

@@ -204,11 +204,13 @@ def test_a_stop_signal_at_any_instant_of_start_up_stops_cleanly(base, second, tm
 
 
 def nan_checkpoint(run: Path) -> None:
-    """One weight of the run's network set to NaN, as a diverged run would have it."""
-    state = torch.load(run / "checkpoint.pt", weights_only=True)
-    name = next(k for k, v in state["model"].items() if v.is_floating_point())
-    state["model"][name].view(-1)[0] = float("nan")
-    torch.save(state, run / "checkpoint.pt")
+    """One weight of the run's networks (last and best) set to NaN, as a diverged run would
+    have it."""
+    for path in (run / "checkpoint.pt", run / "best.pt"):
+        state = torch.load(path, weights_only=True)
+        name = next(k for k, v in state["model"].items() if v.is_floating_point())
+        state["model"][name].view(-1)[0] = float("nan")
+        torch.save(state, path)
 
 
 @pytest.mark.parametrize("command", ["evaluate", "export", "shade", "train --resume"])

@@ -300,9 +300,15 @@ def test_two_identical_renders_into_one_folder_both_succeed(recipes, base, tmp_p
 # ---------------------------------------------------------------- one error path
 
 
+def checkpoints(run: Path) -> list[Path]:
+    """The run's checkpoints: the last and, with a val split, the best."""
+    return [p for p in (run / "checkpoint.pt", run / "best.pt") if p.is_file()]
+
+
 def cut_checkpoint(run: Path) -> None:
-    data = (run / "checkpoint.pt").read_bytes()
-    (run / "checkpoint.pt").write_bytes(data[: len(data) // 2])
+    for path in checkpoints(run):
+        data = path.read_bytes()
+        path.write_bytes(data[: len(data) // 2])
 
 
 @pytest.fixture(scope="module")
@@ -335,9 +341,11 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
     if fault == "checkpoint cut":
         cut_checkpoint(run)
     elif fault == "checkpoint empty":
-        (run / "checkpoint.pt").write_bytes(b"")
+        for path in checkpoints(run):
+            path.write_bytes(b"")
     elif fault == "checkpoint of json":
-        (run / "checkpoint.pt").write_text("{}")
+        for path in checkpoints(run):
+            path.write_text("{}")
     elif fault == "manifest key":
         meta = manifest.read(ds)
         del meta["shards"]
@@ -392,7 +400,8 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
 def test_debug_shows_the_traceback(ds, trained, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(trained, run)
-    (run / "checkpoint.pt").write_bytes(b"")
+    for path in checkpoints(run):
+        path.write_bytes(b"")
     r = CliRunner().invoke(app, ["--debug", "evaluate", str(run), str(ds)])
     assert isinstance(r.exception, ValueError) and "is damaged" in str(r.exception)
     os.environ.pop("DSGEN_DEBUG")

@@ -309,12 +309,12 @@ def test_checkpoints_without_conditioning_load_as_identity(datasets, tmp_path):
     for k in ("in_shift", "in_scale"):
         del state["model"][k]
     torch.save(state, tmp_path / "o/checkpoint.pt")
-    model = load_model(tmp_path / "o").model
+    model = load_model(tmp_path / "o", checkpoint="last").model
     assert float(model.in_shift.abs().max()) == 0 and float(model.in_scale.min()) == 1
     del state["model"]["out.conv.bias"]
     torch.save(state, tmp_path / "o/checkpoint.pt")
     with pytest.raises(ValueError, match="does not fit the network"):
-        load_model(tmp_path / "o")
+        load_model(tmp_path / "o", checkpoint="last")
 
 
 def test_random_crops_cut_input_and_target_alike(datasets):

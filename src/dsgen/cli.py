@@ -443,17 +443,39 @@ def evaluate_cmd(
         bool, opt("Give each baseline the ladder setting of the network's time at 768 x 512.")
     ] = False,
     device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
+    threads: Annotated[
+        int, opt("CPU threads (0: one per core that other processes leave free).")
+    ] = 0,
+    views: Annotated[
+        str, opt("base (the rendered views) or all (their augmented copies too).")
+    ] = "base",
+    checkpoint: Annotated[
+        str, opt("best (lowest val DSSIM; the last for runs without val) or last.")
+    ] = "best",
 ):
     """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
     screen-space shaders (optionally at the network's run time)."""
-    from dsgen.evaluate import evaluate, method
+    from dsgen import threads as cpu
+    from dsgen.evaluate import check_views, eval_name, evaluate, method
     from dsgen.storage import manifest
 
+    cpu.check(threads)
+    check_views(views)
     meta = manifest.read(dataset)
     names = _expand(baseline or [], meta["effect"])
     values = _method_values(param or [], names)
     methods = [method(n, meta, values[n]) for n in names]
-    table = evaluate(run, dataset, split, methods, same_time, device=device)
+    with cpu.using(threads) as choice:
+        table = evaluate(
+            run,
+            dataset,
+            split,
+            methods,
+            same_time,
+            device=device,
+            views=views,
+            checkpoint=checkpoint,
+        )
     if "same_time" in table:
         t = table["same_time"]
         typer.echo(f"same time on {t['device']}: network {t['network_ms']:.1f} ms at 768 x 512")
@@ -461,7 +483,11 @@ def evaluate_cmd(
             flag = "" if m["within_budget"] else "  (cheapest setting, still over)"
             typer.echo(f"  {name:<16} {m['ms']:8.1f} ms  {_settings(m['params'])}{flag}")
     _print_table(table)
-    typer.echo(f"wrote {run}/eval-{split}.json and {run}/eval-{split}.png")
+    typer.echo(f"{choice.threads} CPU threads ({choice.reason})")
+    chosen = table["run"]["checkpoint"]
+    typer.echo(f"network: {chosen['file']}, step {chosen['step']} ({chosen['rule']})")
+    name = eval_name(dataset, split)
+    typer.echo(f"wrote {run}/{name}.json and {run}/{name}.png")
 
 
 def _expand(names: list[str], effect: str) -> list[str]:
@@ -497,18 +523,29 @@ def baseline_cmd(
         Path | None, opt("Folder for its images (<key>.<method>.exr), json and sheet.")
     ] = None,
     device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
+    threads: Annotated[
+        int, opt("CPU threads (0: one per core that other processes leave free).")
+    ] = 0,
+    views: Annotated[
+        str, opt("base (the rendered views) or all (their augmented copies too).")
+    ] = "base",
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
-    from dsgen.evaluate import baseline_output, method, score_baseline
+    from dsgen import threads as cpu
+    from dsgen.evaluate import baseline_output, check_views, method, score_baseline
     from dsgen.storage import manifest
 
+    cpu.check(threads)
+    check_views(views)
     meta = manifest.read(dataset)
     if out is not None:
         guard.check_folder_out(out, [dataset])
         guard.check_folder_owned(out, baseline_output, "baseline")
     m = method(method_name, meta, parse_params(param or []), preset)
-    table = score_baseline(dataset, split, m, out, device)
+    with cpu.using(threads) as choice:
+        table = score_baseline(dataset, split, m, out, device, views)
     typer.echo(f"{m.name} on {dataset} ({split}): {_settings(table['methods'][m.name])}")
+    typer.echo(f"{choice.threads} CPU threads ({choice.reason})")
     _print_table(table)
     if out:
         typer.echo(f"wrote {out}")

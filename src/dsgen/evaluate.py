@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dsgen import timing
+from dsgen import threads, timing
 from dsgen.baselines import BASELINES, BaselineSpec, Frame, get_baseline
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout, make_params
@@ -141,9 +141,12 @@ def score(
     sheet: int = 4,
     device: str = "cpu",
     images_out: Path | None = None,
+    views: str = "base",
 ) -> tuple[dict, list]:
     """Per-scene and overall SSIM / DSSIM of the network (key 'ssim') and of each method
-    ('<name>_ssim') on a split, streamed; the contact-sheet rows; optionally every image."""
+    ('<name>_ssim') on a split's base views (`views` 'all': their augmented copies too),
+    streamed; the contact-sheet rows, one scene after another; optionally every image."""
+    check_views(views)
     meta = manifest.read(ds)
     data = ShardDataset(ds, split, loop=False, shuffle=0)
     effect_params = meta["config"]["params"]
@@ -153,8 +156,9 @@ def score(
     if model is not None:
         model = model.to(dev)
     per_scene: dict[str, list] = {}
-    rows = []
-    for chunk in _chunks(data.samples(), BATCH):
+    rows: dict[str, list] = {}
+    chosen = (s for s in data.samples() if views == "all" or is_base(s[3]))
+    for chunk in _chunks(chosen, BATCH):
         shaded = {
             m.name: m.shade([(a, j) for _, a, _, j in chunk], effect_params, dev) for m in methods
         }
@@ -168,20 +172,43 @@ def score(
             per_scene.setdefault(info["scene"], []).append(entry)
             if images_out is not None:
                 _write_images(images_out, key, images, ref_buffer)
-            if len(rows) < sheet:
+            if len(rows.setdefault(info["scene"], [])) < sheet:
                 shown = "L" if "L" in arrays else data.layout.inputs[0]
                 shaded_row = {f"{n}:{ref_buffer.name}": img for n, img in images.items()}
                 row = {shown: arrays[shown], "mask": arrays["mask"], **shaded_row}
-                rows.append((key, {**row, ref_buffer.name: ref}))
+                rows[info["scene"]].append((key, {**row, ref_buffer.name: ref}))
     if not per_scene:
-        raise ValueError(f"'{ds}' has no {split} samples")
+        kind = "" if views == "all" else "base-view "
+        raise ValueError(f"'{ds}' has no {split} {kind}samples")
     table = {
         "split": split,
         "scenes": {s: _summary(e) for s, e in sorted(per_scene.items())},
         "overall": _summary([e for es in per_scene.values() for e in es]),
         "methods": {m.name: dataclasses.asdict(m.params) for m in methods},
+        "views": views,
     }
-    return table, rows
+    return table, round_robin(list(rows.values()), sheet)
+
+
+VIEWS = ("base", "all")
+
+
+def check_views(views: str) -> None:
+    if views not in VIEWS:
+        raise ValueError(f"--views must be base or all, got {views!r}")
+
+
+def is_base(info: dict) -> bool:
+    """Whether a sample is a rendered view, not an augmented copy of one."""
+    return info.get("augmentation", {}).get("transform", "id") == "id"
+
+
+def round_robin(groups: list[list], n: int) -> list:
+    """Up to `n` items taken one from each group in turn: a sheet of different scenes."""
+    out = []
+    for i in range(max(map(len, groups), default=0)):
+        out += [g[i] for g in groups if i < len(g)]
+    return out[:n]
 
 
 def _write_images(out: Path, key: str, images: dict, ref_buffer) -> None:
@@ -200,18 +227,18 @@ def same_time_budgets(
     data = ShardDataset(ds, split, loop=False, shuffle=0)
     _, arrays, _, info = next(iter(data.samples()))
     frame = timing.resize_frame(Frame.of([(arrays, info)], meta["config"]["params"], dev))
-    net_ms = timing.network_ms(model, layout.in_channels, layout.per_frame, dev)
-    chosen = {
-        m.name: timing.same_time(m.spec, m.params, frame, net_ms)
-        for m in methods
-        if m.name != "trivial"
-    }
-    return {
-        "device": device_name(dev),
-        "frame": [timing.WIDTH, timing.HEIGHT],
-        "network_ms": net_ms,
-        "methods": chosen,
-    }
+    network = timing.network_pass(model, layout.in_channels, layout.per_frame, dev)
+    timed = timing.same_time(
+        network, {m.name: (m.spec, m.params) for m in methods if m.name != "trivial"}, frame
+    )
+    if timed["busy_cores"] > threads.BUSY:
+        print(
+            f"warning: other processes used {timed['busy_cores']:.1f} of {threads.cores()} cores "
+            "while timing; the same-time settings follow this machine's load (time on a quiet "
+            "machine for a table)",
+            file=sys.stderr,
+        )
+    return {"device": device_name(dev), "frame": [timing.WIDTH, timing.HEIGHT], **timed}
 
 
 def device_name(dev: torch.device) -> str:
@@ -238,10 +265,13 @@ def evaluate(
     same_time: bool = False,
     sheet: int = 4,
     device: str = "cpu",
+    views: str = "base",
+    checkpoint: str = "best",
 ) -> dict:
-    """The network and baselines on a split; writes eval-<split>.json and .png in the run.
-    With `same_time`, each baseline first gets the ladder setting of the network's run time."""
-    net = load_model(run)
+    """The network (`checkpoint`: best, chosen on val, or last) and baselines on a split;
+    writes eval-<split>.json and .png in the run. With `same_time`, each baseline first gets
+    the ladder setting of the network's run time."""
+    net = load_model(run, checkpoint=checkpoint)
     model, layout, cfg = net.model, net.layout, net.cfg
     check_data(layout, ds, run)
     methods = list(baselines or [])
@@ -254,15 +284,22 @@ def evaluate(
             else m
             for m in methods
         ]
-    table, rows = score(ds, split, methods, model, layout, sheet, device)
-    table["run"] = {"steps": cfg.steps, "data": cfg.data}
+    table, rows = score(ds, split, methods, model, layout, sheet, device, views=views)
+    table["run"] = {"steps": cfg.steps, "data": cfg.data, "checkpoint": net.chosen}
     if budgets:
         table["same_time"] = budgets
     run = Path(run)
-    atomic_write(run / f"eval-{split}.json", jsondata.dumps(table, indent=2))
+    name = eval_name(ds, split)
+    atomic_write(run / f"{name}.json", jsondata.dumps(table, indent=2))
     if rows:
-        save_png(contact_sheet(rows), run / f"eval-{split}.png")
+        save_png(contact_sheet(rows), run / f"{name}.png")
     return table
+
+
+def eval_name(ds: Path, split: str) -> str:
+    """eval-<split>, or eval-holdout for the test split of a held-out set (render --holdout)."""
+    holdout = manifest.read(ds)["config"].get("holdout", False)
+    return "eval-holdout" if holdout and split == "test" else f"eval-{split}"
 
 
 def check_data(layout: Layout, ds: Path, run: Path) -> None:
@@ -290,13 +327,18 @@ def baseline_output(name: str) -> bool:
 
 
 def score_baseline(
-    ds: Path, split: str, m: Method, out: Path | None = None, device: str = "cpu"
+    ds: Path,
+    split: str,
+    m: Method,
+    out: Path | None = None,
+    device: str = "cpu",
+    views: str = "base",
 ) -> dict:
     """One classic shader on a split: the table as `evaluate` writes it; with `out`, its images
     as <key>.<method>.exr and a contact sheet <method>-<split>.png."""
     if out is not None and Path(out).exists() and not Path(out).is_dir():
         raise ValueError(f"--out '{out}' is a file; expected a folder")
-    table, rows = score(ds, split, [m], device=device, images_out=out)
+    table, rows = score(ds, split, [m], device=device, images_out=out, views=views)
     if out is not None:
         atomic_write(Path(out) / f"{m.name}-{split}.json", jsondata.dumps(table, indent=2))
         save_png(contact_sheet(rows), Path(out) / f"{m.name}-{split}.png")

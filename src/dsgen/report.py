@@ -9,7 +9,7 @@ from pathlib import Path
 from dsgen.effects import get_effect
 from dsgen.model import parameter_count
 from dsgen.storage import manifest
-from dsgen.train import load_model
+from dsgen.train import BEST, load_model
 
 PAPER = {
     "ao": (0.805, 9.0),
@@ -33,7 +33,8 @@ def row(run: Path, split: str = "test") -> dict:
     if not path.is_file():
         raise ValueError(f"'{run}' has no {path.name}; run 'dsgen evaluate {run} DATA' first")
     table = json.loads(path.read_text())
-    net = load_model(run)
+    chosen = table.get("run", {}).get("checkpoint", {"file": "checkpoint.pt", "rule": "last"})
+    net = load_model(run, checkpoint="best" if chosen["file"] == BEST else "last")
     cfg = net.cfg
     samples = net.data_samples or manifest.read(Path(cfg.data))["samples"]  # older runs
     spec = get_effect(net.effect)
@@ -60,12 +61,28 @@ def row(run: Path, split: str = "test") -> dict:
         "same_time": bool(timed) and timed.get("methods", {}).get(best, {}).get("within_budget"),
         "device": timed.get("device"),
         "steps": net.step,
+        "chosen": f"step {net.step} ({chosen['rule']})",
         "train_s": net.train_s,
         "samples": samples,
         "test_samples": overall["samples"],
+        "holdout": _holdout(run),
         "paper_ssim": paper_ssim,
         "paper_ms": paper_ms,
     }
+
+
+def _holdout(run: Path) -> tuple[float, float | None, int] | None:
+    """(network SSIM, best baseline SSIM, samples) on a held-out set, if evaluated on one."""
+    path = run / "eval-holdout.json"
+    if not path.is_file():
+        return None
+    overall = json.loads(path.read_text())["overall"]
+    classic = [v for k, v in overall.items() if k.endswith("_ssim") and k != "trivial_ssim"]
+    return overall.get("ssim"), max(classic, default=None), overall["samples"]
+
+
+def _held(h) -> str:
+    return "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')} ({h[2]})"
 
 
 def _f(v, fmt: str) -> str:
@@ -76,8 +93,9 @@ def markdown(rows: list[dict]) -> str:
     """The rows as a Markdown table, the paper's SSIM and ms beside ours."""
     head = (
         "| effect | inputs | mono | u0 | levels | kernel | params | SSIM | best same-time baseline "
-        "| its SSIM | trivial SSIM | network ms | baseline ms | device | steps | train min "
-        "| train / test samples | paper SSIM | paper ms |"
+        "| its SSIM | trivial SSIM | network ms | baseline ms | device | checkpoint | train min "
+        "| train / test samples | held-out SSIM: network / baseline (samples) | paper SSIM "
+        "| paper ms |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
@@ -87,9 +105,10 @@ def markdown(rows: list[dict]) -> str:
             f"| {r['levels']} | {r['kernel']} | {r['params']:,} | {_f(r['ssim'], '.3f')} "
             f"| {r['baseline'] or '-'} | {_f(r['baseline_ssim'], '.3f')} "
             f"| {_f(r['trivial_ssim'], '.3f')} | {_f(r['network_ms'], '.1f')} "
-            f"| {_f(r['baseline_ms'], '.1f')}{over} | {r['device'] or '-'} | {r['steps']} "
+            f"| {_f(r['baseline_ms'], '.1f')}{over} | {r['device'] or '-'} | {r['chosen']} "
             f"| {_f(r['train_s'] / 60 if r['train_s'] is not None else None, '.1f')} "
-            f"| {r['samples']['train']} / {r['test_samples']} | {_f(r['paper_ssim'], '.3f')} "
+            f"| {r['samples']['train']} / {r['test_samples']} | {_held(r['holdout'])} "
+            f"| {_f(r['paper_ssim'], '.3f')} "
             f"| {_f(r['paper_ms'], 'g')} |"
         )
     return "\n".join(lines)

@@ -4,6 +4,7 @@ setting of a classic shader whose time does not exceed the network's, as the pap
 from __future__ import annotations
 
 import dataclasses
+import functools
 import statistics
 import time
 from collections.abc import Callable
@@ -11,6 +12,7 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 
+from dsgen import threads
 from dsgen.baselines.base import BaselineSpec, Frame
 
 WIDTH, HEIGHT = 768, 512
@@ -49,36 +51,85 @@ def resize_frame(frame: Frame, height: int = HEIGHT, width: int = WIDTH) -> Fram
     return Frame(buffers, K, frame.to_world[:1], frame.effect_params, frame.views[:1])
 
 
-def network_ms(model: torch.nn.Module, in_channels: int, batch: int, device: torch.device) -> float:
-    """The network's time for one 768 x 512 frame: `batch` passes at once (a mono network's colour
+def network_pass(
+    model: torch.nn.Module, in_channels: int, batch: int, device: torch.device
+) -> Callable[[], object]:
+    """One 768 x 512 frame through the network: `batch` passes at once (a mono network's colour
     channels, Layout.per_frame), channels-last as the trainer runs it."""
     x = torch.zeros(batch, in_channels, HEIGHT, WIDTH, device=device)
     x = x.contiguous(memory_format=torch.channels_last)
     model = model.to(device, memory_format=torch.channels_last).eval()
-    return time_ms(lambda: model(x), device)
+    return functools.partial(model, x)
+
+
+def network_ms(model: torch.nn.Module, in_channels: int, batch: int, device: torch.device) -> float:
+    """The network's time for one 768 x 512 frame (`network_pass`)."""
+    return time_ms(network_pass(model, in_channels, batch, device), device)
 
 
 def baseline_ms(spec: BaselineSpec, params, frame: Frame) -> float:
     return time_ms(lambda: spec.shade(frame, params), frame.device)
 
 
-def same_time(spec: BaselineSpec, base, frame: Frame, budget_ms: float) -> dict:
-    """Walk the method's ladder from cheap to dear on a 768 x 512 frame and keep the dearest
-    setting within `budget_ms` (the cheapest one if none fits); every timing is reported."""
-    rungs = spec.ladder or ({},)
-    tried, chosen = [], None
-    for rung in rungs:
-        params = dataclasses.replace(base, **rung)
-        ms = baseline_ms(spec, params, frame)
-        tried.append({"params": rung, "ms": ms})
-        if ms > budget_ms:
-            break
-        chosen = tried[-1]
-    within = chosen is not None
-    chosen = chosen or tried[0]
+ROUNDS = 5
+"""Rounds of interleaved same-time timings; each setting's time is its median over them."""
+
+
+def _once(fn: Callable[[], object], sync: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    sync()
+    return (time.perf_counter() - t0) * 1e3
+
+
+def same_time(
+    network: Callable[[], object],
+    methods: dict[str, tuple[BaselineSpec, object]],
+    frame: Frame,
+    rounds: int = ROUNDS,
+) -> dict:
+    """The network's time and, per method, the dearest ladder setting whose time does not exceed
+    it (the cheapest one if none fits), on a 768 x 512 `frame`. A first pass walks each ladder
+    from cheap to dear up to its first setting over the network's time; then `rounds` - 1 rounds
+    time the network and every walked setting once each in turn, and every time is the median
+    of its rounds, so that a change in the machine's load touches all of them alike. Also
+    returns the cores' worth of work that other processes did meanwhile ('busy_cores')."""
+    sync = torch.cuda.synchronize if frame.device.type == "cuda" else (lambda: None)
+    watch = threads.Watch()
+    walked: dict[str, list[tuple[dict, Callable[[], object], list[float]]]] = {}
+    with torch.no_grad():
+        _once(network, sync)  # warm-up
+        net_times = [_once(network, sync)]
+        for name, (spec, base) in methods.items():
+            walked[name] = []
+            for rung in spec.ladder or ({},):
+                params = dataclasses.replace(base, **rung)
+                fn = functools.partial(spec.shade, frame, params)
+                _once(fn, sync)  # warm-up
+                walked[name].append((rung, fn, [_once(fn, sync)]))
+                if walked[name][-1][2][0] > net_times[0]:
+                    break
+        for _ in range(rounds - 1):
+            net_times.append(_once(network, sync))
+            for rungs in walked.values():
+                for _, fn, times in rungs:
+                    times.append(_once(fn, sync))
+    net_ms = statistics.median(net_times)
+    chosen = {
+        name: _dearest(methods[name][1], [(r, statistics.median(t)) for r, _, t in rungs], net_ms)
+        for name, rungs in walked.items()
+    }
+    return {"network_ms": net_ms, "methods": chosen, "busy_cores": watch.others()}
+
+
+def _dearest(base, ladder: list[tuple[dict, float]], budget_ms: float) -> dict:
+    """The dearest of the timed settings within `budget_ms` (the cheapest if none is), with
+    every setting's time."""
+    within = [(r, ms) for r, ms in ladder if ms <= budget_ms]
+    rung, ms = within[-1] if within else ladder[0]
     return {
-        "params": dataclasses.asdict(dataclasses.replace(base, **chosen["params"])),
-        "ms": chosen["ms"],
-        "within_budget": within,
-        "ladder": tried,
+        "params": dataclasses.asdict(dataclasses.replace(base, **rung)),
+        "ms": ms,
+        "within_budget": bool(within),
+        "ladder": [{"params": r, "ms": t} for r, t in ladder],
     }

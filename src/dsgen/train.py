@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 from torch.utils.data import DataLoader
 
+from dsgen import threads
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout
 from dsgen.loader import ShardDataset, input_statistics
@@ -90,6 +91,9 @@ class TrainConfig:
     """Learning rate: cosine decay to 0 over --steps, or constant."""
     cache_mb: int = 4096
     """Decoded training samples kept in memory, MiB per loader process (0: decode every epoch)."""
+    threads: int = 0
+    """CPU threads (0: one per core that other processes leave free, chosen at the start; a
+    resumed run keeps its count, so that it trains as an uninterrupted one)."""
     precision: str = "auto"
     """Autocast of the forward pass: auto (fp16 with loss scaling on CUDA, bf16 on CPUs with
     AVX-512 BF16 / AMX, else fp32), fp32, bf16 (those CPUs, and GPUs) or fp16 (CUDA only)."""
@@ -146,6 +150,7 @@ class TrainConfig:
             ("--val-every", self.val_every, 1),
             ("--val-batches", self.val_batches, 1),
             ("--loader-workers", self.loader_workers, 0),
+            ("--threads", self.threads, 0),
             ("--u0", self.u0, 1),
             ("--levels", self.levels, 1),
             ("--kernel", self.kernel, 1),
@@ -186,6 +191,7 @@ CONTINUATION = (
     "device",
     "cache_mb",
     "precision",
+    "threads",
 )
 """Settings a resumed run takes from its new call; the rest is its recipe, kept from the run."""
 LEGACY = {"normalise": "none", "crop": 0, "schedule": "constant", "init": "torch"}
@@ -369,11 +375,18 @@ def _truncate_rows(path: Path, step: int) -> None:
 
 
 def save_checkpoint(
-    run: Path, model, optimiser, step: int, cfg: TrainConfig, train_s: float, info: dict
+    run: Path,
+    model,
+    optimiser,
+    step: int,
+    cfg: TrainConfig,
+    train_s: float,
+    info: dict,
+    name: str = "checkpoint.pt",
 ) -> None:
     """The run's state after `step` steps and `train_s` seconds of training (over resumes) with
-    `info` (`run_info`), renamed into place complete; weights that are not finite are never
-    saved."""
+    `info` (`run_info`; for best.pt also its val scores), renamed into place complete as `name`;
+    weights that are not finite are never saved."""
     weights = model.state_dict()
     bad = [n for n, p in weights.items() if not torch.isfinite(p).all()]
     if bad:
@@ -388,14 +401,25 @@ def save_checkpoint(
     }
     buffer = io.BytesIO()
     torch.save(state, buffer)
-    atomic_write(run / "checkpoint.pt", buffer.getvalue())
+    atomic_write(run / name, buffer.getvalue())
 
 
-def load_checkpoint(run: Path, device: str | torch.device = "cpu") -> dict:
-    """A run's checkpoint.pt; one clear error if it is missing, cut or not a dsgen checkpoint."""
-    path = Path(run) / "checkpoint.pt"
-    if not path.is_file():
+BEST = "best.pt"
+"""The checkpoint of the lowest val DSSIM so far: what evaluate, shade and export use."""
+RULE = "lowest val DSSIM"
+"""How best.pt is chosen, as reports say it."""
+
+
+def load_checkpoint(
+    run: Path, device: str | torch.device = "cpu", name: str = "checkpoint.pt"
+) -> dict:
+    """A run's checkpoint (`name`: checkpoint.pt, the last, or best.pt); one clear error if it
+    is missing, cut or not a dsgen checkpoint."""
+    path = Path(run) / name
+    if not (Path(run) / "checkpoint.pt").is_file():
         raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
+    if not path.is_file():
+        raise ValueError(f"'{run}' has no {name} (a run without a val split has none)")
     try:
         state = torch.load(path, map_location=device, weights_only=True)
     except Exception as e:  # torch raises many kinds for cut, empty or foreign files
@@ -428,17 +452,30 @@ class Trained:
     train_s: float | None
     data_samples: dict | None
     """Samples per split of the training data (None for runs from before it was recorded)."""
+    chosen: dict
+    """Which checkpoint this is and why: file, step, rule (and its val DSSIM for best.pt)."""
 
 
-def load_model(run: Path, device: str = "cpu") -> Trained:
+CHECKPOINTS = ("best", "last")
+
+
+def load_model(run: Path, device: str = "cpu", checkpoint: str = "best") -> Trained:
     """A trained network from its run folder alone (runs from before the checkpoint held the
-    effect and layout: with their data set's help)."""
-    state = load_checkpoint(run, device)
+    effect and layout: with their data set's help): `checkpoint` best (best.pt, chosen on val;
+    the last one for a run without validations) or last (checkpoint.pt)."""
+    if checkpoint not in CHECKPOINTS:
+        raise ValueError(f"--checkpoint must be best or last, got {checkpoint!r}")
+    name = BEST if checkpoint == "best" and (Path(run) / BEST).is_file() else "checkpoint.pt"
+    state = load_checkpoint(run, device, name)
     cfg = saved_config(state["config"])
     effect = state.get("effect") or old_run_effect(run, cfg)
     layout = Layout.from_json(state["layout"]) if "layout" in state else get_effect(effect).layout
     model = build(cfg, layout)
     _load_weights(model, state["model"])
+    rule = RULE if name == BEST else ("last step" if checkpoint == "last" else "last step (no val)")
+    chosen = {"file": name, "step": state["step"], "rule": rule}
+    if "val" in state:
+        chosen["val_dssim"] = state["val"]["dssim"]
     return Trained(
         model.eval(),
         layout,
@@ -447,6 +484,7 @@ def load_model(run: Path, device: str = "cpu") -> Trained:
         state["step"],
         state.get("train_s"),
         state.get("data_samples"),
+        chosen,
     )
 
 
@@ -526,6 +564,8 @@ def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, dict]:
         except (json.JSONDecodeError, TypeError) as e:
             raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
         cfg = resumed(cfg, old)
+        if cfg.threads == 0:  # the count it trained with: the same floats as uninterrupted
+            cfg = dataclasses.replace(cfg, threads=old.threads)
     meta = manifest.read(Path(cfg.data))  # the one read of dataset.json
     return cfg.resolved(meta), meta
 
@@ -544,6 +584,15 @@ class Session:
     """Training seconds of earlier calls (resumes)."""
     train_ds: ShardDataset
     val_ds: ShardDataset | None
+    best_dssim: float
+    """best.pt's val DSSIM (inf before the first validation)."""
+
+
+def _best_dssim(run: Path, resume: bool) -> float:
+    """The val DSSIM that best.pt holds, the record a resumed run must beat to replace it."""
+    if not resume or not (run / BEST).is_file():
+        return math.inf
+    return float(load_checkpoint(run, "cpu", BEST).get("val", {}).get("dssim", math.inf))
 
 
 def restore(
@@ -588,13 +637,20 @@ def restore(
         ShardDataset(Path(cfg.data), "val", seed=1234, loop=False, meta=meta) if has_val else None
     )
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
-    return Session(model, net, optimiser, schedule, step, before_s, train_ds, val_ds)
+    best = _best_dssim(run, resume)
+    return Session(model, net, optimiser, schedule, step, before_s, train_ds, val_ds, best)
 
 
 def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) -> dict:
     """Run (or continue) training; the last metrics. Under torchrun every rank trains on its
     share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
     cfg, meta = open_run(cfg, resume)
+    with threads.using(cfg.threads) as choice:
+        cfg = dataclasses.replace(cfg, threads=choice.threads)
+        return _train(cfg, meta, resume, show_progress, choice.reason)
+
+
+def _train(cfg: TrainConfig, meta: dict, resume: bool, show_progress: bool, why: str) -> dict:
     device = pick_device(cfg.device)
     rank, world = distributed(device)
     if device.type == "cuda" and world > 1:
@@ -615,6 +671,8 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         run.mkdir(parents=True, exist_ok=True)
         saved = {**dataclasses.asdict(cfg), **run_info(meta)}
         atomic_write(run / "config.json", json.dumps(saved, indent=2))
+        if device.type == "cpu":  # said once the run folder is there: errors stay one line
+            print(f"train: {cfg.threads} CPU threads ({why})", file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None
     try:
         last = loop(cfg, session, device, rank, log, val_spp, run_info(meta), show_progress)
@@ -696,6 +754,10 @@ def loop(
             if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
                 val = validate(s.model, s.val_ds, cfg, loss_fn, device)
                 log.write({"step": step, "split": "val", "val_spp": val_spp, **val})
+                if val["dssim"] < s.best_dssim:
+                    s.best_dssim = val["dssim"]
+                    best = {**info, "val": val}
+                    save_checkpoint(run, s.model, s.optimiser, step, cfg, elapsed, best, BEST)
                 if log.tb:
                     log.images(step, *val_images(s.model, s.val_ds, device))
             if step % cfg.checkpoint_every == 0 or step == cfg.steps or stop.name:

@@ -23,6 +23,8 @@ from dsgen.storage.manifest import FORMAT
 from dsgen.storage.shards import atomic_write
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+HOLDOUT_SEED = 0x9E3779B9
+"""What a held-out set adds to the view seed and to each test scene's generator seed."""
 MAX_SPP = 2**31
 """The most samples a pixel can have: the samplers number them in 32-bit integers."""
 
@@ -59,6 +61,10 @@ class RenderConfig:
     noise: bool = False
     """Store each reference pixel's standard error (ref.exr layer `stderr`), from 4
     independently scrambled replicates; needs spp multiples of 4 and a sampled effect."""
+    holdout: bool = False
+    """A held-out test set: only the selected test scenes, their generators run with other
+    seeds (other layouts) and their views drawn from another seed, all in the test split; for
+    checking a result on data that nothing was tuned on (evaluate writes eval-holdout)."""
     shard_size: int = 100
     """Views per shard (one task)."""
     attributes: str = "inputs"
@@ -129,6 +135,11 @@ class RenderConfig:
             scenes=tuple(s.strip() for s in self.scenes),
             params=params,
         )
+
+    @property
+    def view_seed(self) -> int:
+        """The seed of every view's randomness: --seed, moved away for a held-out set."""
+        return (self.seed + HOLDOUT_SEED) % 2**32 if self.holdout else self.seed
 
     @property
     def noise_replicates(self) -> int:
@@ -285,6 +296,8 @@ def resolve(cfg: RenderConfig | Job) -> Job:
     cfg = cfg.resolved()
     spec = get_effect(cfg.effect)
     recipes = resolve_scenes(cfg.scenes)
+    if cfg.holdout:
+        recipes = holdout_recipes(recipes)
     return Job(
         cfg,
         spec,
@@ -292,6 +305,17 @@ def resolve(cfg: RenderConfig | Job) -> Job:
         tuple(plan(cfg, recipes)),
         tuple(spec.stored(cfg.attributes)),
     )
+
+
+def holdout_recipes(recipes: list[Recipe]) -> list[Recipe]:
+    """The test scenes among `recipes`, their generators seeded apart (--holdout)."""
+    tests = [
+        dataclasses.replace(r, seed=r.seed + HOLDOUT_SEED) for r in recipes if r.split == "test"
+    ]
+    if not tests:
+        names = ", ".join(r.name for r in recipes)
+        raise SceneError(f"--holdout: none of the scenes ({names}) is a test scene; expected one")
+    return tests
 
 
 def check_config(out: Path, cfg: RenderConfig) -> None:
@@ -312,6 +336,7 @@ def check_config(out: Path, cfg: RenderConfig) -> None:
     old.setdefault("val_spp", old.get("spp"))  # renders from before --val-spp
     old.setdefault("sampler", "independent")  # and before --sampler
     old.setdefault("noise", False)
+    old.setdefault("holdout", False)
     if old != cfg.to_json():
         diff = sorted(k for k in cfg.to_json() if old.get(k) != cfg.to_json()[k])
         raise ValueError(

@@ -96,12 +96,12 @@ class TaskRenderer:
         cfg = self.cfg
         rs, targets = self.scene(task.scene)
         t0 = time.perf_counter()
-        view = sample_view(rs.source, index, self.cfg.seed, self.view_cfg, rs.probe, targets)
+        view = sample_view(rs.source, index, self.cfg.view_seed, self.view_cfg, rs.probe, targets)
         t1 = time.perf_counter()
         table = MaterialTable(view.materials, rs.origins, self.textures, rs.assets)
         attributes = render_attributes(rs, view.camera, view.light, table)
         t2 = time.perf_counter()
-        rng = effect_rng(self.cfg.seed, task.scene, index)
+        rng = effect_rng(self.cfg.view_seed, task.scene, index)
         ctx = ViewContext(
             rs, view, table, attributes, task.spp, rng, cfg.sampler, cfg.noise_replicates
         )
@@ -118,7 +118,7 @@ class TaskRenderer:
             sampler=cfg.sampler,
             noise=cfg.noise_replicates,
             reference_noise=noise_summary(out.reference, out.stderr, attributes["mask"]),
-            seed=self.cfg.seed,
+            seed=self.cfg.view_seed,
             effect=self.spec.name,
             effect_params=self.cfg.params,
             effect_view=out.params,
@@ -210,7 +210,7 @@ class TaskRenderer:
             "spp": task.spp,
             "sampler": self.cfg.sampler,
             "noise_replicates": self.cfg.noise_replicates,
-            "seed": self.cfg.seed,
+            "seed": self.cfg.view_seed,
             "effect": self.spec.name,
             "effect_params": self.cfg.params,
             "recipe": self.recipe_json(task.scene),

@@ -1,0 +1,92 @@
+"""Training and timing beside other work: AO training steps (samples/s) and the AO network's time
+at 768 x 512, on a quiet machine and beside competing CPU load that this benchmark starts itself
+(busy processes, one per core's worth), at torch's default thread count, at 1 thread, and at the
+count dsgen chooses (`--threads 0`). Writes `results/threads.md` and `results/threads.json`."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from bench_sampler import RESULTS, machine_header
+
+POLICIES = {"torch default": "default", "1 thread": "1", "dsgen (auto)": "0"}
+LOADS = (0, 1, 2)
+"""Competing busy processes: none, one core's worth, every core of this 2-core machine."""
+
+CHILD = """
+import sys, time, torch
+sys.path.insert(0, {bench!r})
+from bench_train import step_rate
+from dsgen import threads
+from dsgen.model import DeepShader
+from dsgen.timing import network_ms
+policy = {policy!r}
+if policy != "default":
+    torch.set_num_threads(threads.choose(int(policy)).threads)
+n = torch.get_num_threads()
+rate = step_rate(128, "channels_last", "fp32", steps=24)
+ms = network_ms(DeepShader(6, 1, 8, 6, 3), 6, 1, torch.device("cpu"))
+print(n, rate, ms)
+"""
+
+
+def spin() -> None:
+    while True:
+        pass
+
+
+def run(policy: str, load: int) -> dict:
+    """One measurement in a fresh process, `load` busy processes running beside it."""
+    hogs = [mp.Process(target=spin, daemon=True) for _ in range(load)]
+    for h in hogs:
+        h.start()
+    time.sleep(0.5 if load else 0)
+    try:
+        code = CHILD.format(bench=str(Path(__file__).parent), policy=policy)
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout.split()
+    finally:
+        for h in hogs:
+            h.terminate()
+            h.join()
+    return {"threads": int(out[0]), "samples_per_s": float(out[1]), "network_ms": float(out[2])}
+
+
+def main() -> None:
+    results = {name: {load: run(p, load) for load in LOADS} for name, p in POLICIES.items()}
+    quiet = results["torch default"][0]
+    head = machine_header("threads beside other work: AO training step and network time")
+    lines = [
+        *head,
+        "",
+        "AO training step (batch 8, 128 x 128 crops, channels-last fp32) in samples/s, and the AO",
+        "network's time for one 768 x 512 frame in ms, with 0, 1 or 2 busy processes (`while True:",
+        "pass`) started beside it; in brackets: the ratio to torch's default on a quiet machine.",
+        "",
+        "| threads | load | threads used | samples/s | ms per frame |",
+        "|---|---|---|---|---|",
+    ]
+    for name, by_load in results.items():
+        for load, r in by_load.items():
+            rate, ms = r["samples_per_s"], r["network_ms"]
+            lines.append(
+                f"| {name} | {load} busy | {r['threads']} | {rate:.1f} "
+                f"({rate / quiet['samples_per_s']:.2f}x) | {ms:.0f} "
+                f"({quiet['network_ms'] / ms:.2f}x) |"
+            )
+    print("\n".join(lines))
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "threads.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / "threads.json").write_text(
+        json.dumps({"header": head, "results": results}, indent=1)
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""CPU threads that fit the machine: torch's intra-op threads chosen from the cores other
+processes leave free, so that training and timing keep their speed beside other work.
+
+Torch's default (one thread per core) collapses when other processes use the cores: its threads
+wait for each other at every operation while the scheduler runs someone else. On the 2-core
+machine a training step ran 4x slower beside two busy processes at 2 threads, 1.5 to 2.5x faster
+at 1 thread than at 2 (bench/results/threads.md).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+WINDOW_S = 0.2
+"""How long the load of other processes is watched before choosing."""
+BUSY = 0.25
+"""Cores' worth of other processes' work above which the machine counts as busy."""
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _busy_jiffies() -> int | None:
+    """Clock ticks the cores of this process's affinity have spent working since boot (Linux
+    /proc/stat; None elsewhere)."""
+    stat = Path("/proc/stat")
+    if not stat.is_file():
+        return None
+    mine = {f"cpu{c}" for c in os.sched_getaffinity(0)}
+    total = 0
+    for line in stat.read_text().splitlines():
+        name, *fields = line.split()
+        if name in mine:
+            ticks = [int(f) for f in fields[:8]]
+            total += sum(ticks) - ticks[3] - ticks[4]  # all but idle and iowait
+    return total
+
+
+class Watch:
+    """Cores' worth of CPU time that processes other than this one spent since it started."""
+
+    def __init__(self) -> None:
+        self._t, self._busy, self._own = time.monotonic(), _busy_jiffies(), _own_s()
+
+    def others(self) -> float:
+        busy = _busy_jiffies()
+        if busy is None or self._busy is None:
+            return 0.0
+        wall = max(time.monotonic() - self._t, 1e-3)
+        all_s = (busy - self._busy) / os.sysconf("SC_CLK_TCK")
+        return max(0.0, (all_s - (_own_s() - self._own)) / wall)
+
+
+def _own_s() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def others_busy(window_s: float = WINDOW_S) -> float:
+    """Cores' worth of work other processes did over the next `window_s` seconds."""
+    watch = Watch()
+    time.sleep(window_s)
+    return watch.others()
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A thread count and why."""
+
+    threads: int
+    reason: str
+
+
+def choose(requested: int = 0) -> Choice:
+    """`requested` threads if > 0; else OMP_NUM_THREADS if set; else one per local rank's share
+    of the cores under torchrun; else the cores other processes leave free (at least one)."""
+    n = cores()
+    if requested > 0:
+        return Choice(requested, "--threads")
+    env = os.environ.get("OMP_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return Choice(int(env), "OMP_NUM_THREADS")
+    ranks = int(os.environ.get("LOCAL_WORLD_SIZE", "1") or 1)
+    if ranks > 1:
+        return Choice(max(1, n // ranks), f"{n} cores shared by {ranks} local ranks")
+    busy = others_busy()
+    free = max(1, min(n, round(n - busy)))
+    return Choice(free, f"other processes use {busy:.1f} of {n} cores")
+
+
+def check(requested: int) -> None:
+    """Refuse a negative --threads."""
+    if requested < 0:
+        raise ValueError(
+            f"--threads must be >= 0 (0: chosen from the machine's load), got {requested}"
+        )
+
+
+@contextmanager
+def using(requested: int) -> Iterator[Choice]:
+    """Torch runs at the chosen thread count inside the block, the caller's count restored
+    after; yields the choice (for the caller to say and record)."""
+    choice = choose(requested)
+    before = torch.get_num_threads()
+    torch.set_num_threads(choice.threads)
+    try:
+        yield choice
+    finally:
+        torch.set_num_threads(before)
