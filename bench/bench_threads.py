@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import statistics
 import subprocess
 import sys
 import time
@@ -58,8 +59,25 @@ def run(policy: str, load: int) -> dict:
     return {"threads": int(out[0]), "samples_per_s": float(out[1]), "network_ms": float(out[2])}
 
 
+REPEATS = 3
+"""Rounds over every (policy, load); each figure is the median of its rounds."""
+
+
 def main() -> None:
-    results = {name: {load: run(p, load) for load in LOADS} for name, p in POLICIES.items()}
+    rounds = [
+        {name: {load: run(p, load) for load in LOADS} for name, p in POLICIES.items()}
+        for _ in range(REPEATS)
+    ]
+    results = {
+        name: {
+            load: {
+                k: statistics.median(r[name][load][k] for r in rounds)
+                for k in rounds[0][name][load]
+            }
+            for load in LOADS
+        }
+        for name in POLICIES
+    }
     quiet = results["torch default"][0]
     head = machine_header("threads beside other work: AO training step and network time")
     lines = [
@@ -67,7 +85,8 @@ def main() -> None:
         "",
         "AO training step (batch 8, 128 x 128 crops, channels-last fp32) in samples/s, and the AO",
         "network's time for one 768 x 512 frame in ms, with 0, 1 or 2 busy processes (`while True:",
-        "pass`) started beside it; in brackets: the ratio to torch's default on a quiet machine.",
+        "pass`) started beside it; medians of 3 rounds over all cells; in brackets: the ratio to",
+        "torch's default on a quiet machine.",
         "",
         "| threads | load | threads used | samples/s | ms per frame |",
         "|---|---|---|---|---|",
@@ -84,7 +103,7 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "threads.md").write_text("\n".join(lines) + "\n")
     (RESULTS / "threads.json").write_text(
-        json.dumps({"header": head, "results": results}, indent=1)
+        json.dumps({"header": head, "results": results, "rounds": rounds}, indent=1)
     )
 
 
