@@ -5,7 +5,7 @@ STAMP   := .venv/.installed
 DEMO    := data/demo-ao
 RUN     := data/runs/demo-ao
 
-.PHONY: setup demo test bench lint clean llvm reproduce
+.PHONY: setup demo test bench lint clean llvm reproduce docs
 
 EFFECT  ?= ao
 PROFILE ?= cpu
@@ -40,6 +40,16 @@ demo: setup
 # PROFILE=cpu fits about two hours on 2 cores; PROFILE=paper is the paper's size (GPU, cluster).
 reproduce: setup
 	bash scripts/reproduce.sh $(EFFECT) $(PROFILE)
+
+# The manual (docs/, README as its index, bench/results as pages) as a website in build/site;
+# mkdocs' warnings (a broken link, a missing page) are errors.
+DOCS := .venv/.docs-installed
+docs: setup $(DOCS)
+	.venv/bin/mkdocs build --strict
+
+$(DOCS): pyproject.toml
+	$(PIP) install -q -e ".[docs]"
+	touch $(DOCS)
 
 # Run the test suite (tiny renders; `-m slow` for the longer ones).
 test: setup

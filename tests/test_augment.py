@@ -375,7 +375,5 @@ def test_merge_of_two_scenes_copies_every_shard_and_verifies(recipe, tmp_path, m
         assert entry["samples"] == sources[entry["sha256"]]["samples"]
     keys = [k for e in meta["shards"] for k, _ in read_samples(tmp_path / "xy" / e["path"])]
     assert len(keys) == len(set(keys)) == sum(meta["samples"].values())
-    assert [m["path"] for m in meta["merged_from"]] == [
-        str((tmp_path / n).resolve()) for n in ("x", "y")
-    ]
+    assert [m["path"] for m in meta["merged_from"]] == ["../x", "../y"]  # moves with them
     assert verify(tmp_path / "xy", show_progress=False) == []

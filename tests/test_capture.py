@@ -102,7 +102,7 @@ def test_the_middlebury_motorcycle_ingests_into_healthy_normals(tmp_path):
     Image.fromarray(left).save(seq / "rgb" / "left.png")
     np.save(seq / "depth" / "left.npy", np.asarray(disp, np.float32))
     result = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "rs", "--disparity",
-                 "--intrinsics", "994.978,994.978,311.193,254.877", "--baseline", "0.193001",
+                 "--intrinsics", "994.978,994.978,311.193,254.877", "--stereo-baseline", "0.193001",
                  "--doffs", "31.086", "--split-by", "frame", "--val-fraction", "0",
                  "--max-depth", "50")  # fmt: skip
     assert result.exit_code == 0, result.output
@@ -167,7 +167,7 @@ def test_bad_captures_are_one_line(tmp_path):
     for args, message in (
         ((), "no intrinsics"),
         (("--intrinsics", "1,2,3"), "expected fx,fy,cx,cy"),
-        (("--intrinsics", "1,1,4,4", "--disparity"), "--disparity needs --baseline"),
+        (("--intrinsics", "1,1,4,4", "--disparity"), "--disparity needs --stereo-baseline"),
         (("--intrinsics", "1,1,4,4", "--split-by", "scene"), "--split-by must be"),
     ):
         result = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "o", *args)
@@ -213,13 +213,14 @@ def test_sequences_split_whole_and_crops_resize_with_their_intrinsics(rendered, 
 def test_an_ingest_reruns_as_a_no_op_and_refuses_another_into_its_folder(rendered, tmp_path):
     import shutil
 
-    shutil.copytree(rendered / "rs", tmp_path / "rs")
+    shutil.copytree(rendered / "rs", tmp_path / "rs")  # with its capture: ingest.json's src
+    shutil.copytree(rendered / "cap", tmp_path / "cap")  # is relative, so both move together
     before = {p: p.read_bytes() for p in sorted((tmp_path / "rs").rglob("*.tar"))}
-    same = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "rs", "--split-by",
+    same = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "rs", "--split-by",
                "frame", "--val-fraction", "0", "--max-depth", "60")  # fmt: skip
     assert same.exit_code == 0, same.output
     assert {p: p.read_bytes() for p in sorted((tmp_path / "rs").rglob("*.tar"))} == before
-    other = cli("ingest", "rgbd", rendered / "cap", "--out", tmp_path / "rs", "--split-by",
+    other = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "rs", "--split-by",
                 "frame", "--val-fraction", "0.5", "--max-depth", "60")  # fmt: skip
     assert other.exit_code == 2 and len(other.output.strip().splitlines()) == 1, other.output
 

@@ -274,7 +274,7 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--effect", "dfo"], "unknown effect 'dfo'; known: ao"),
+        (["--effect", "dfo"], "--effect 'dfo' is not one of 'ao', 'gi'"),
         (["--scenes", "atlantis"], "unknown scene 'atlantis'; known: train, test, all"),
         (["--views", "0"], "--views must be >= 1, got 0"),
         (["--spp", "0"], "--spp must be >= 1, got 0"),
@@ -282,7 +282,7 @@ def snapshot(folder: Path) -> dict[str, bytes]:
         (["--val-spp", "0"], "--val-spp must be >= 1, got 0"),
         (["--res", "4"], "--res must be >= 8, got 4"),
         (["--val-fraction", "1.5"], "--val-fraction must be in [0, 1), got 1.5"),
-        (["--ao-weighting", "gauss"], "unknown weighting 'gauss'; known: cosine, uniform"),
+        (["--ao-weighting", "gauss"], "--ao-weighting 'gauss' is not one of 'cosine', 'uniform'"),
         (["--ao-radius", "-1"], "--ao-radius must be > 0, got -1.0"),
         (["--variant", "scalar_spectral"], "unknown variant 'scalar_spectral'"),
         (["--attributes", "Ps,Qs"], "unknown attribute 'Qs'"),
@@ -298,7 +298,7 @@ def snapshot(folder: Path) -> dict[str, bytes]:
         (["--res", "100000"], "--res 100000: one view needs about"),
         (
             ["--sampler", "nope"],
-            "--sampler 'nope' is not a sampler; expected one of: sobol, independent",
+            "--sampler 'nope' is not one of 'sobol', 'independent'",
         ),
         (["--spp", str(2**31 + 1)], f"--spp {2**31 + 1}: expected at most 2^31 samples per pixel"),
     ],
@@ -464,7 +464,8 @@ def test_cli_conventions(monkeypatch):
 
     runner = CliRunner()
     result = runner.invoke(app, ["--version"])
-    assert result.exit_code == 0 and result.output.strip() == f"dsgen {version('dsgen')}"
+    want = f"dsgen {version('dsgen-deep-shading')}"
+    assert result.exit_code == 0 and result.output.strip() == want
     # The shell is detected from the parent processes (shellingham), which a job without a
     # terminal may not reveal: pin it, so the test checks completion and not the runner.
     monkeypatch.setattr("typer.completion._get_shell_name", lambda: "bash")

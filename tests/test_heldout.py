@@ -48,10 +48,12 @@ def test_an_explicit_count_or_omp_num_threads_wins(monkeypatch):
 
 
 def test_the_watch_counts_other_processes_not_this_one(monkeypatch):
-    """This process spinning is not load; a busy process beside it is about one core."""
+    """This process spinning is not load; a busy process beside it is about one core more
+    than the machine's own background."""
+    background = threads.others_busy(0.4)
     watch = threads.Watch()
     _spin(0.4)
-    assert watch.others() < 0.5
+    assert watch.others() < background + 0.5
     hog = mp.Process(target=_spin, args=(3.0,))
     hog.start()
     try:
@@ -63,8 +65,8 @@ def test_the_watch_counts_other_processes_not_this_one(monkeypatch):
     finally:
         hog.terminate()
         hog.join()
-    assert 0.6 < busy < 1.6, busy
-    assert chosen.threads == max(1, threads.cores() - 1), chosen
+    assert background + 0.6 < busy < background + 1.6, (background, busy)
+    assert chosen.threads <= max(1, threads.cores() - 1), chosen
 
 
 def test_using_restores_the_callers_count():
@@ -132,7 +134,10 @@ def test_best_pt_is_the_lowest_val_dssim_and_evaluate_says_so(run, data):
     r = cli("evaluate", run, data, "--checkpoint", "last")
     last = torch.load(run / "checkpoint.pt", weights_only=True)["step"]
     assert r.exit_code == 0 and f"network: checkpoint.pt, step {last} (last step)" in r.output
-    one_line_error(cli("evaluate", run, data, "--checkpoint", "first"), "best or last")
+    one_line_error(
+        cli("evaluate", run, data, "--checkpoint", "first"),
+        "--checkpoint 'first' is not one of 'best', 'last'",
+    )
 
 
 def test_evaluate_scores_base_views_unless_asked(run, data, tmp_path):
@@ -145,7 +150,7 @@ def test_evaluate_scores_base_views_unless_asked(run, data, tmp_path):
         overall = next(ln for ln in r.output.splitlines() if ln.startswith("overall"))
         assert int(overall.split()[1]) == base * factor, r.output
     assert manifest.read(aug)["samples"]["test"] > base
-    one_line_error(cli("evaluate", run, aug, "--views", "some"), "base or all")
+    one_line_error(cli("evaluate", run, aug, "--views", "some"), "--views 'some' is not one of")
 
 
 def test_the_sheet_takes_one_scene_after_another():

@@ -296,3 +296,41 @@ def test_a_data_set_from_a_newer_dsgen_is_refused_by_readers_and_upgrade(tmp_pat
         assert "format 3" in result.output and "use a newer dsgen" in result.output
         assert len(result.output.strip().splitlines()) == 1
     assert tree(ds) == before
+
+
+# ---------------------------------------------------------------- Hugging Face datasets
+
+
+def test_hugging_face_load_dataset_reads_a_data_set_folder_as_written(tmp_path, mi):
+    """`datasets.load_dataset(DATA)` on the folder itself: the card's configs map train, val and
+    test shards to train, validation and test (the timing json beside them is not data), one row
+    per sample with the members as the shards hold them."""
+    import datasets
+
+    from dsgen.pipeline.run import render_dataset
+    from dsgen.storage import manifest
+
+    scenes = ("courtyard", "temple")
+    cfg = tiny(scenes, "ao", views=4, test_views=2, val_fraction=0.25, shard_size=2)
+    render_dataset(cfg, tmp_path / "ao", show_progress=False)
+    assert list((tmp_path / "ao/timing").rglob("*.json"))
+    got = datasets.load_dataset(str(tmp_path / "ao"), cache_dir=str(tmp_path / "hf"))
+    samples = manifest.read(tmp_path / "ao")["samples"]
+    assert {k: v.num_rows for k, v in got.items()} == {
+        "train": samples["train"], "validation": samples["val"], "test": samples["test"],
+    }  # fmt: skip
+    row = got["test"][0]
+    assert {"attrs.exr", "ref.exr", "json"} <= row.keys()
+    ((key, members),) = [
+        (k, m) for k, m in read_samples(next((tmp_path / "ao/test").glob("*.tar")))
+        if k == row["__key__"]
+    ]  # fmt: skip
+    assert row["ref.exr"] == members["ref.exr"]
+
+
+def test_opencv_cannot_read_attribute_files_as_the_docs_say(shards):
+    """The docs promise OpenCV only the references: a many-layer attrs.exr is None to it."""
+    import cv2
+
+    folder, key, _ = shards["ao"]
+    assert cv2.imread(str(folder / f"{key}.attrs.exr"), cv2.IMREAD_UNCHANGED) is None

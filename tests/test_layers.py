@@ -18,6 +18,8 @@ LAYERS = [
         "dsgen.seeds",
         "dsgen.progress",
         "dsgen.stopping",
+        "dsgen.threads",
+        "dsgen.builtin",
     ),
     ("dsgen.scene", "dsgen.storage"),
     (

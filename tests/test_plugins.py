@@ -239,3 +239,23 @@ def failure(call) -> str:
         messages.append(str(e))
         e = e.__cause__ or e.__context__
     return " | ".join(messages)
+
+
+def test_render_raises_the_plugins_message_first_and_metal_is_refused(tmp_path, mi):
+    """plugins.render gives the integrator's ValueError itself (mi.render wraps it); a conductor
+    BSDF, which has no diffuse reflectance and would shade black, is refused naming its shape."""
+    from dsgen.render import plugins
+
+    xml = write_xml(tmp_path, '<integrator type="dsgen_direct"/>')
+    text = xml.read_text()
+    start = text.index('<emitter type="point">')
+    xml.write_text(text[:start] + text[text.index("</emitter>") + len("</emitter>") :])
+    with pytest.raises(ValueError, match="^the scene has no point emitter"):
+        plugins.render(mi.load_file(str(xml)))
+    metal = write_xml(tmp_path, '<integrator type="dsgen_direct"/>',
+                      bsdf=lambda m: '<bsdf type="conductor"/>')  # fmt: skip
+    with pytest.raises(ValueError, match="has a 'conductor' BSDF, which dsgen cannot map"):
+        plugins.render(mi.load_file(str(metal)))
+    diffuse = write_xml(tmp_path, '<integrator type="dsgen_direct"/>',
+                        bsdf=lambda m: '<bsdf type="diffuse"/>')  # fmt: skip
+    assert np.array(plugins.render(mi.load_file(str(diffuse)))).mean() > 0

@@ -640,7 +640,7 @@ def _edit_manifest(ds: Path, change) -> None:
         ("finalize of a cut shard", "holds 1 samples, expected 2: damaged"),
         ("cut -aug shard of an interrupted augment", "holds 1 samples, expected 10"),
         ("run config not json", "is not a dsgen run config"),
-        ("split dev", "--split must be train, val or test, got 'dev'"),
+        ("split dev", "--split 'dev' is not one of 'train', 'val', 'test'"),
         ("baseline --out a file", "is a file; expected a folder"),
         ("preview --out a file", "is a file; expected a folder"),
         ("envmaps --out a file", "is a file; expected a folder"),

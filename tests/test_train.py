@@ -362,13 +362,13 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--normalise", "yes"], "--normalise must be one of none, stats"),
-        (["--schedule", "step"], "--schedule must be one of constant, cosine"),
+        (["--normalise", "yes"], "--normalise 'yes' is not one of 'none', 'stats'"),
+        (["--schedule", "step"], "--schedule 'step' is not one of 'constant', 'cosine'"),
         (["--crop", "-4"], "--crop must be >= 0 pixels"),
         (["--crop", "5"], "0 or >= 8 (the DSSIM window), got 5"),
         (["--precision", "fp16", "--device", "cpu"], "--precision fp16 needs a CUDA device"),
-        (["--precision", "fp8"], "--precision must be one of auto, fp32, bf16, fp16"),
-        (["--init", "xavier"], "--init must be one of he, torch, got 'xavier'"),
+        (["--precision", "fp8"], "--precision 'fp8' is not one of 'auto', 'fp32', 'bf16', 'fp16'"),
+        (["--init", "xavier"], "--init 'xavier' is not one of 'he', 'torch'"),
         (["--lr", "0"], "--lr must be a finite number > 0, got 0.0"),
         (["--lr", "nan"], "--lr must be a finite number > 0, got nan"),
         (["--lr", "inf"], "--lr must be a finite number > 0, got inf"),
@@ -380,9 +380,9 @@ def test_cosine_schedule_ends_at_zero_and_bad_options_are_refused(datasets, tmp_
         (["--checkpoint-every", "0"], "--checkpoint-every must be >= 1, got 0"),
         (["--val-every", "-5"], "--val-every must be >= 1, got -5"),
         (["--loader-workers", "-1"], "--loader-workers must be >= 0, got -1"),
-        (["--device", "tpu"], "--device must be auto, cpu or cuda, got 'tpu'"),
+        (["--device", "tpu"], "--device 'tpu' is not one of 'auto', 'cpu', 'cuda'"),
         (["--cache-mb", "-1"], "--cache-mb must be >= 0, got -1"),
-        (["--augment", "sideways"], "--augment must be auto, none or online"),
+        (["--augment", "sideways"], "--augment 'sideways' is not one of 'auto', 'none', 'online'"),
     ],
 )
 def test_train_command_refuses_bad_options(datasets, tmp_path, args, message):
@@ -551,6 +551,6 @@ def test_export_without_onnx_names_the_extra(datasets, tmp_path, monkeypatch):
     cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "r"), steps=1, batch_size=2)
     train(cfg, show_progress=False)
     monkeypatch.setitem(sys.modules, "onnx", None)  # import onnx raises ImportError
-    with pytest.raises(ValueError, match=r"pip install 'dsgen\[onnx\]'"):
+    with pytest.raises(ValueError, match=r"pip install 'dsgen-deep-shading\[onnx\]'"):
         export_onnx(tmp_path / "r", tmp_path / "r.onnx")
     assert not (tmp_path / "r.onnx").exists()

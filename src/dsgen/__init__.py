@@ -1,5 +1,8 @@
 """dsgen: data sets and Deep Shaders for screen-space shading (Nalbach et al., Deep Shading)."""
 
+DISTRIBUTION = "dsgen-deep-shading"
+"""The name on the package index (`dsgen` there is an unrelated project)."""
+
 
 def __getattr__(name: str) -> str:
     """`__version__`, the one version string: the installed package's metadata
@@ -9,5 +12,5 @@ def __getattr__(name: str) -> str:
         raise AttributeError(f"module 'dsgen' has no attribute {name!r}")
     from importlib.metadata import version
 
-    globals()["__version__"] = value = version("dsgen")
+    globals()["__version__"] = value = version(DISTRIBUTION)
     return value

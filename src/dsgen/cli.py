@@ -7,16 +7,93 @@ import functools
 import os
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import click
 import typer
+from typer.core import TyperGroup
 
 from dsgen.options import config_options, opt
 from dsgen.storage import guard, jsondata
 
 HELP = {"help_option_names": ["-h", "--help"]}
+Split = Literal["train", "val", "test"]
+Device = Literal["auto", "cpu", "cuda"]
+Executor = Literal["local", "ray"]
+DeviceOption = Annotated[Device, opt("auto: cuda if present, else cpu.")]
+ThreadsOption = Annotated[
+    int, opt("CPU threads (0: one per core that other processes leave free).")
+]
+ViewsOption = Annotated[
+    Literal["base", "all"], opt("base (the rendered views) or all (their augmented copies too).")
+]
+
+
+def _base(name: str) -> type:
+    """A click exception class as the installed typer raises it (newer typers vendor click)."""
+    return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
+
+
+UsageError, ClickException = _base("UsageError"), _base("ClickException")
+
+
+class OneLineErrors(TyperGroup):
+    """The command group whose usage errors (a bad value, an unknown option, a missing
+    argument) are one line naming the value and what was expected, and exit code 2, as every
+    other bad input is; help, completion and the commands' own exits are click's."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        argv = list(sys.argv[1:] if args is None else args)
+        if not standalone_mode:
+            return super().main(argv, prog_name, complete_var, False, **extra)
+        try:
+            code = super().main(argv, prog_name, complete_var, False, **extra)
+        except UsageError as e:
+            if type(e).__name__ == "NoArgsIsHelpError":  # `dsgen` alone: the help
+                e.show()
+                sys.exit(e.exit_code)
+            where = e.ctx.command_path if e.ctx else "dsgen"
+            click.echo(f"dsgen: error: {usage_message(e, argv)} (see {where} -h)", err=True)
+            sys.exit(2)
+        except typer.Abort:
+            click.echo("dsgen: aborted", err=True)
+            sys.exit(1)
+        except ClickException as e:
+            click.echo(f"dsgen: error: {' '.join(e.format_message().split())}", err=True)
+            sys.exit(e.exit_code)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def usage_message(e: Exception, argv: list[str]) -> str:
+    """A usage error in one line; a bad option value is named as it was given."""
+    text = " ".join(e.format_message().split())
+    param = getattr(e, "param", None)
+    if isinstance(e, typer.BadParameter) and param is not None:
+        given = given_value(argv, param.opts)
+        name = param.opts[0] if param.opts else param.name
+        if given is not None:
+            detail = text.split(":", 1)[-1].strip().removeprefix("Value error, ")
+            detail = detail.removeprefix(f"{given!r} ").rstrip(".")
+            return (
+                f"{name} {given!r} {detail}"
+                if detail.startswith("is ")
+                else (f"{name} {given!r}: {detail}")
+            )
+    return text
+
+
+def given_value(argv: list[str], opts: list[str]) -> str | None:
+    """The value given for one of `opts` on the command line (the last, as click takes it)."""
+    found = None
+    for i, arg in enumerate(argv):
+        name, eq, value = arg.partition("=")
+        if name in opts:
+            found = value if eq else (argv[i + 1] if i + 1 < len(argv) else None)
+    return found
+
+
 app = typer.Typer(
+    cls=OneLineErrors,
     help="Deep Shading: render data sets, augment and check them, train and evaluate Deep Shaders.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -149,17 +226,21 @@ def render(
         "all"
     ),
     textures: Annotated[
-        list[Path] | None, opt("Image folder added to the texture pool (repeatable).")
+        list[Path] | None,
+        opt("Image folder added to the texture pool (repeatable).", metavar="DIR"),
     ] = None,
     param: Annotated[
         list[str] | None,
         opt(
             "Effect parameter NAME=VALUE, a number or a range low:high (repeatable; "
-            "see 'dsgen effects')."
+            "see 'dsgen effects').",
+            metavar="NAME=VALUE",
         ),
     ] = None,
     ao_radius: Annotated[float | None, opt("AO radius, metres (ao, multi, do; default 1).")] = None,
-    ao_weighting: Annotated[str | None, opt("AO weighting: cosine or uniform (ao, multi).")] = None,
+    ao_weighting: Annotated[
+        Literal["cosine", "uniform"] | None, opt("AO weighting (ao, multi).")
+    ] = None,
     gi_radius: Annotated[float | None, opt("GI bounce radius, metres (gi; default 2).")] = None,
     envmap: Annotated[
         str | None, opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
@@ -169,7 +250,9 @@ def render(
     ] = None,
     threads: Annotated[int, opt("Renderer threads (0: all cores, shared by the workers).")] = 0,
     workers: Annotated[int | None, opt("Local worker processes (default 1).")] = None,
-    executor: Annotated[str, opt("local, or ray (pip install 'dsgen[ray]').")] = "local",
+    executor: Annotated[
+        Executor, opt("local, or ray (pip install 'dsgen-deep-shading[ray]').")
+    ] = "local",
     address: Annotated[str | None, opt("Ray cluster address (e.g. auto).")] = None,
     task_index: Annotated[int | None, opt("Render only slice TASK_INDEX of --num-tasks.")] = None,
     num_tasks: Annotated[int | None, opt("Number of slices (a Slurm array's size).")] = None,
@@ -278,7 +361,7 @@ def augment_cmd(
     allow_capture_transforms: Annotated[
         bool, opt("Rotate and flip captured (rs) data although its light is fixed to the camera.")
     ] = False,
-    executor: Annotated[str, opt("local, or ray: one Ray task per shard.")] = "local",
+    executor: Annotated[Executor, opt("local, or ray: one Ray task per shard.")] = "local",
     address: Annotated[str | None, opt("Ray cluster address (e.g. auto).")] = None,
 ):
     """Rotate (90 degree steps) and flip every base sample, vectors transformed with the image."""
@@ -378,7 +461,9 @@ def stats_cmd(
 @app.command("merge")
 @errors
 def merge_cmd(
-    datasets: Annotated[list[Path], typer.Argument(help="Data set folders of one effect.")],
+    datasets: Annotated[
+        list[Path], typer.Argument(help="Data set folders of one effect.", metavar="DATA...")
+    ],
     out: Annotated[Path, opt("The merged data set folder (new or empty).")],
 ):
     """Merge data sets of the same effect and channel layout into one."""
@@ -428,29 +513,28 @@ def _method_values(items: list[str], names: list[str]) -> dict[str, dict]:
 def evaluate_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
-    split: Annotated[str, opt("train, val or test.")] = "test",
+    split: Annotated[Split, opt("The split.")] = "test",
     baseline: Annotated[
         list[str] | None,
         opt(
             "A classic shader to score beside the network (repeatable; 'all': every method of "
-            "the effect; see 'dsgen baselines')."
+            "the effect; see 'dsgen baselines').",
+            metavar="METHOD",
         ),
     ] = None,
     param: Annotated[
-        list[str] | None, opt("Baseline setting METHOD.NAME=VALUE (repeatable).")
+        list[str] | None,
+        opt("Baseline setting METHOD.NAME=VALUE (repeatable).", metavar="METHOD.NAME=VALUE"),
     ] = None,
     same_time: Annotated[
         bool, opt("Give each baseline the ladder setting of the network's time at 768 x 512.")
     ] = False,
-    device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
-    threads: Annotated[
-        int, opt("CPU threads (0: one per core that other processes leave free).")
-    ] = 0,
-    views: Annotated[
-        str, opt("base (the rendered views) or all (their augmented copies too).")
-    ] = "base",
+    device: DeviceOption = "auto",
+    threads: ThreadsOption = 0,
+    views: ViewsOption = "base",
     checkpoint: Annotated[
-        str, opt("best (lowest val DSSIM; the last for runs without val) or last.")
+        Literal["best", "last"],
+        opt("best (lowest val DSSIM; the last for runs without val) or last."),
     ] = "best",
 ):
     """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
@@ -516,19 +600,17 @@ def _print_table(table: dict) -> None:
 def baseline_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     method_name: Annotated[str, typer.Option("--method", help="See 'dsgen baselines'.")],
-    split: Annotated[str, opt("train, val or test.")] = "test",
-    param: Annotated[list[str] | None, opt("Method setting NAME=VALUE (repeatable).")] = None,
+    split: Annotated[Split, opt("The split.")] = "test",
+    param: Annotated[
+        list[str] | None, opt("Method setting NAME=VALUE (repeatable).", metavar="NAME=VALUE")
+    ] = None,
     preset: Annotated[str | None, opt("A named setting of the method (e.g. paper).")] = None,
     out: Annotated[
         Path | None, opt("Folder for its images (<key>.<method>.exr), json and sheet.")
     ] = None,
-    device: Annotated[str, opt("auto (cuda if present), cpu or cuda.")] = "cpu",
-    threads: Annotated[
-        int, opt("CPU threads (0: one per core that other processes leave free).")
-    ] = 0,
-    views: Annotated[
-        str, opt("base (the rendered views) or all (their augmented copies too).")
-    ] = "base",
+    device: DeviceOption = "auto",
+    threads: ThreadsOption = 0,
+    views: ViewsOption = "base",
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
     from dsgen import threads as cpu
@@ -575,8 +657,10 @@ def baselines_cmd():
 @app.command("report")
 @errors
 def report_cmd(
-    runs: Annotated[list[Path], typer.Argument(help="Training run folders, evaluated.")],
-    split: Annotated[str, opt("The evaluated split.")] = "test",
+    runs: Annotated[
+        list[Path], typer.Argument(help="Training run folders, evaluated.", metavar="RUN...")
+    ],
+    split: Annotated[Split, opt("The evaluated split.")] = "test",
 ):
     """Print the Table 1 rows of trained runs (Markdown), the paper's SSIM and ms beside."""
     from dsgen.report import markdown, row
@@ -589,15 +673,35 @@ def report_cmd(
 @errors
 def shade_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
-    attrs: Annotated[Path, typer.Argument(help="A sample's <key>.attrs.exr.")],
-    out: Annotated[Path, opt("The output EXR (the reference's channels: R, G, B or Y).")],
+    attrs: Annotated[
+        list[Path], typer.Argument(help="Samples' <key>.attrs.exr files.", metavar="ATTRS...")
+    ],
+    out: Annotated[
+        Path,
+        opt(
+            "The output EXR of one input (the reference's channels: R, G, B or Y); for several, "
+            "a folder that receives <key>.shaded.exr for each."
+        ),
+    ],
 ):
-    """Run a trained Deep Shader on one sample's attribute buffers."""
-    from dsgen.evaluate import shade
+    """Run a trained Deep Shader on samples' attribute buffers (the network loaded once)."""
+    from dsgen.evaluate import shade_all, shaded_name
 
-    guard.check_file_out(out, [run, attrs])
-    shade(run, attrs, out)
-    typer.echo(str(out))
+    if len(attrs) == 1 and not out.is_dir():
+        if not out.parent.is_dir():
+            raise ValueError(f"--out '{out}': its folder '{out.parent}' does not exist")
+        pairs = [(attrs[0], out)]
+    else:
+        pairs = [(a, out / shaded_name(a)) for a in attrs]
+        names = [p.name for _, p in pairs]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"two inputs would both write '{twice[0]}' in --out '{out}'")
+        guard.check_folder_owned(out, lambda n: n.endswith(".shaded.exr"), "shade")
+    for _, target in pairs:
+        guard.check_file_out(target, [run, *attrs])
+    shade_all(run, pairs, show_progress=True)
+    typer.echo(str(out) if len(pairs) > 1 else str(pairs[0][1]))
 
 
 @app.command("export")
@@ -682,7 +786,9 @@ def ingest_rgbd(
     ],
     out: Annotated[Path, opt("The data set folder (new, or an interrupted ingest to resume).")],
     fields: dict,
-    test: Annotated[list[str] | None, opt("A sequence for the test split (repeatable).")] = None,
+    test: Annotated[
+        list[str] | None, opt("A sequence for the test split (repeatable).", metavar="SEQUENCE")
+    ] = None,
 ):
     """RGB-D frames as a Real Shading (rs) data set: Ps, Ns, Ds, mask from the depth, the
     photograph as the reference."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +98,7 @@ def augment_dataset(
     if executor not in executors.EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
     command = {
-        "source": str(ds.resolve()),
+        "source": relative(ds, out),
         "transforms": list(transforms),
         "allow_env_flips": allow_env_flips,
     }
@@ -139,7 +140,7 @@ def augment_dataset(
     meta["augmentation"] = {
         "transforms": list(transforms),
         "allow_env_flips": allow_env_flips,
-        "source": str(ds.resolve()),
+        "source": relative(ds, out),
     }
     kept = meta["shards"] if in_place else []
     new = [t for t in targets.values() if t not in listed]
@@ -156,13 +157,37 @@ def claim(out: Path, marker: str, command: dict, name: str) -> None:
     if not out.exists() or not any(out.iterdir()):
         return
     path = out / marker
-    if path.is_file() and json.loads(path.read_text()) == command:
+    if path.is_file() and _resolved(json.loads(path.read_text()), out) == _resolved(command, out):
         return
     if path.is_file():
         raise ValueError(
             f"--out '{out}' holds a different {name} run ({path}); choose another --out"
         )
     raise ValueError(f"--out '{out}' exists and is not empty; expected a new or empty folder")
+
+
+PATH_KEYS = ("source", "inputs", "src")
+"""The keys of a command marker that hold paths, written relative to its folder."""
+
+
+def relative(path: Path | str, folder: Path) -> str:
+    """`path` relative to `folder` (as json files store paths, so that moving both together
+    keeps them right)."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+
+
+def _resolved(command: dict, out: Path) -> dict:
+    """A marker with its paths absolute (markers before relative paths held absolute ones)."""
+
+    def absolute(p: str) -> str:
+        return str((Path(out) / p).resolve())
+
+    return {
+        k: ([absolute(p) for p in v] if isinstance(v, list) else absolute(v))
+        if k in PATH_KEYS
+        else v
+        for k, v in command.items()
+    }
 
 
 def write_marker(out: Path, marker: str, command: dict) -> None:
@@ -433,7 +458,7 @@ def merge(inputs: list[Path], out: Path) -> dict:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out '{out}' is a file; expected a folder")
-    command = {"inputs": [str(Path(p).resolve()) for p in inputs]}
+    command = {"inputs": [relative(p, out) for p in inputs]}
     claim(out, MERGE_MARKER, command, "merge")
     for p, m in zip(inputs, metas, strict=True):
         manifest.check_shards(Path(p), m)
@@ -465,7 +490,7 @@ def merge(inputs: list[Path], out: Path) -> dict:
         split: sorted({s for m in metas for s in m["scenes"].get(split, [])}) for split in SPLITS
     }
     merged["merged_from"] = [
-        {"path": str(Path(p).resolve()), "config": m.get("config"), "seed": m.get("seed")}
+        {"path": relative(p, out), "config": m.get("config"), "seed": m.get("seed")}
         for p, m in zip(inputs, metas, strict=True)
     ]
     return manifest.rewrite(out, merged, kept, [])

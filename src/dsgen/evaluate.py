@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import os
 import sys
 import warnings
 from collections.abc import Iterable, Iterator
@@ -22,6 +23,7 @@ from dsgen.effects.base import Layout, make_params
 from dsgen.loader import ShardDataset, examples
 from dsgen.losses import ssim
 from dsgen.preview import contact_sheet, save_png
+from dsgen.progress import Bar
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, jsondata, manifest
 from dsgen.storage.shards import atomic_write
@@ -285,7 +287,8 @@ def evaluate(
             for m in methods
         ]
     table, rows = score(ds, split, methods, model, layout, sheet, device, views=views)
-    table["run"] = {"steps": cfg.steps, "data": cfg.data, "checkpoint": net.chosen}
+    data = os.path.relpath(Path(cfg.data).resolve(), Path(run).resolve())
+    table["run"] = {"steps": cfg.steps, "data": data, "checkpoint": net.chosen}
     if budgets:
         table["same_time"] = budgets
     run = Path(run)
@@ -347,7 +350,24 @@ def score_baseline(
 
 def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
     """Run a trained Deep Shader on one sample's attribute EXR; write its output EXR."""
+    shade_all(run, [(Path(attrs_exr), Path(out_exr))])
+
+
+def shaded_name(attrs_exr: Path) -> str:
+    """The output name of an attribute file in a folder of outputs: <key>.shaded.exr."""
+    return f"{Path(attrs_exr).name.removesuffix('.exr').removesuffix('.attrs')}.shaded.exr"
+
+
+def shade_all(run: Path, pairs: list[tuple[Path, Path]], show_progress: bool = False) -> None:
+    """Run a trained Deep Shader, loaded once, on each (attribute EXR, output EXR) pair."""
     net = load_model(run)
+    with Bar("shade", len(pairs), "images", 0, show_progress and len(pairs) > 1) as bar:
+        for attrs_exr, out_exr in pairs:
+            _shade_one(net, attrs_exr, out_exr)
+            bar.advance()
+
+
+def _shade_one(net, attrs_exr: Path, out_exr: Path) -> None:
     model, layout = net.model, net.layout
     try:
         arrays = exr.decode([ATTRIBUTES[n] for n in layout.inputs], Path(attrs_exr).read_bytes())
@@ -366,6 +386,7 @@ def shade(run: Path, attrs_exr: Path, out_exr: Path) -> None:
         )
     placeholder = np.zeros((h, w, ref_buffer.channels), np.float32)
     image = np.where(bad[..., None], 0.0, predict(model, layout, arrays, placeholder))
+    Path(out_exr).parent.mkdir(parents=True, exist_ok=True)  # a folder of outputs, once read
     atomic_write(
         Path(out_exr), exr.encode([ref_buffer], {ref_buffer.name: image.astype(np.float32)})
     )
@@ -379,7 +400,9 @@ def export_onnx(run: Path, path: Path) -> Path:
     try:
         import onnx
     except ImportError:
-        raise ValueError("dsgen export needs onnx: pip install 'dsgen[onnx]'") from None
+        raise ValueError(
+            "dsgen export needs onnx: pip install 'dsgen-deep-shading[onnx]'"
+        ) from None
     path = Path(path)
     if not path.parent.is_dir():
         raise ValueError(f"--out '{path}': its folder does not exist")

@@ -87,13 +87,13 @@ class IngestConfig:
     src: str
     """The capture: one sequence or a folder of sequences."""
     intrinsics: str | None = None
-    """fx,fy,cx,cy in pixels (OpenCV); None: intrinsics.json in the sequence or SRC."""
+    """fx,fy,cx,cy in pixels (OpenCV) (default: intrinsics.json in the sequence or SRC)."""
     depth_scale: float | None = None
-    """16-bit PNG depth units per metre; None: intrinsics.json's depth_scale, else 5000 (TUM;
-    many sensors write 1000)."""
+    """16-bit PNG depth units per metre (default: intrinsics.json's depth_scale, else 5000, as
+    TUM writes; many sensors write 1000)."""
     disparity: bool = False
     """Depth files hold disparities d in pixels: depth = fx * baseline / (d + doffs)."""
-    baseline: float | None = None
+    stereo_baseline: float | None = None
     """Stereo baseline, metres (with disparity)."""
     doffs: float = 0.0
     """Disparity offset of the two principal points, pixels (Middlebury's doffs)."""
@@ -124,8 +124,8 @@ class IngestConfig:
     def checked(self) -> IngestConfig:
         if self.split_by not in ("sequence", "frame"):
             raise ValueError(f"--split-by must be sequence or frame, got {self.split_by!r}")
-        if self.disparity and not (self.baseline and self.baseline > 0):
-            raise ValueError("--disparity needs --baseline, metres, > 0")
+        if self.disparity and not (self.stereo_baseline and self.stereo_baseline > 0):
+            raise ValueError("--disparity needs --stereo-baseline, metres, > 0")
         if not 0 < self.min_depth < self.max_depth < np.inf:
             raise ValueError(
                 f"--min-depth and --max-depth must be 0 < min < max, got "
@@ -269,7 +269,9 @@ def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np
     raw = np.where(np.isfinite(raw), raw, 0.0)
     if cfg.disparity:
         d = raw + cfg.doffs
-        return np.where((raw > 0) & (d > 0), k.fx * cfg.baseline / np.where(d > 0, d, 1.0), 0.0)
+        return np.where(
+            (raw > 0) & (d > 0), k.fx * cfg.stereo_baseline / np.where(d > 0, d, 1.0), 0.0
+        )
     return np.maximum(raw, 0.0)
 
 
@@ -394,7 +396,7 @@ def sample_of(frame: Frame, split: str, cfg: IngestConfig, calib) -> Sample:
             "intrinsics": asdict(k0),
             "depth_scale": None if cfg.disparity else scale,
             "disparity": cfg.disparity,
-            "baseline": cfg.baseline,
+            "baseline": cfg.stereo_baseline,
             "doffs": cfg.doffs,
         },
         "split": split,
@@ -441,7 +443,7 @@ def splits_of(cfg: IngestConfig, seqs: list[Path]) -> dict[str, list[Frame]]:
 def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     """Write the data set of `cfg` into `out` (resumable: complete shards are kept, a folder
     holding anything else is refused); its manifest."""
-    from dsgen.datasets import claim, write_marker
+    from dsgen.datasets import claim, relative, write_marker
 
     cfg = cfg.checked()
     out = Path(out)
@@ -452,7 +454,7 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     if not any(by_split.values()):
         raise ValueError(f"'{src}' holds no matching colour and depth frames")
     check_frames(by_split, cfg, intrinsics)
-    command = json.loads(json.dumps({**asdict(cfg), "src": str(src.resolve())}))  # as stored
+    command = json.loads(json.dumps({**asdict(cfg), "src": relative(src, out)}))  # as stored
     claim(out, MARKER, command, "ingest")
     tasks = []
     for split, fs in by_split.items():

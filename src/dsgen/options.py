@@ -12,9 +12,11 @@ import builtins
 import functools
 import importlib.util
 import inspect
+import types
+import typing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.markup import escape
@@ -22,7 +24,7 @@ from rich.markup import escape
 
 def opt(help: str, **kw):
     """A typer option whose help is shown as written: Rich markup would take the "[ray]" of
-    "pip install 'dsgen[ray]'" for a style and drop it."""
+    "pip install 'dsgen-deep-shading[ray]'" for a style and drop it."""
     return typer.Option(help=escape(help), **kw)
 
 
@@ -45,9 +47,9 @@ def config_fields(module: str, cls: str) -> list[Field]:
     """The fields of dataclass `cls` in `module`, from the source: name, type, literal default
     and the docstring under it (every field must have one)."""
     source = Path(importlib.util.find_spec(module).origin).read_text()
-    body = next(
-        n for n in ast.parse(source).body if isinstance(n, ast.ClassDef) and n.name == cls
-    ).body
+    tree = ast.parse(source)
+    names = {"__builtins__": builtins, "Literal": Literal, **literal_aliases(tree)}
+    body = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls).body
     fields = []
     for node, doc in zip(body, [*body[1:], None], strict=True):
         if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
@@ -61,9 +63,21 @@ def config_fields(module: str, cls: str) -> list[Field]:
             )
         except ValueError:
             default = FACTORY
-        kind = eval(ast.unparse(node.annotation), {"__builtins__": builtins})  # noqa: S307
+        kind = eval(ast.unparse(node.annotation), names)  # noqa: S307
         fields.append(Field(name, kind, default, " ".join(doc.value.value.split())))
     return fields
+
+
+def literal_aliases(tree: ast.Module) -> dict[str, Any]:
+    """The module's `Name = Literal[...]` aliases (a field's choices), evaluated."""
+    return {
+        n.targets[0].id: eval(ast.unparse(n.value), {"Literal": Literal})  # noqa: S307
+        for n in tree.body
+        if isinstance(n, ast.Assign)
+        and isinstance(n.targets[0], ast.Name)
+        and isinstance(n.value, ast.Subscript)
+        and ast.unparse(n.value.value) == "Literal"
+    }
 
 
 def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
@@ -84,6 +98,15 @@ def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
             )
             for f in fields
         ]
+        generated += [
+            inspect.Parameter(
+                "config",
+                inspect.Parameter.KEYWORD_ONLY,
+                annotation=Annotated[Path | None, opt(CONFIG_HELP, metavar="FILE")],
+                default=None,
+            ),
+            inspect.Parameter("ctx", inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context),
+        ]
         params = []
         for p in inspect.signature(command, eval_str=True).parameters.values():
             if p.name == "fields":
@@ -93,7 +116,13 @@ def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
 
         @functools.wraps(command)
         def wrapped(**kwargs):
+            ctx, path = kwargs.pop("ctx"), kwargs.pop("config")
             values = {f.name: kwargs.pop(f.name) for f in fields}
+            if path is not None:
+                given = {n for n in values if ctx.get_parameter_source(n).name == "COMMANDLINE"}
+                for name, value in read_config(path, fields).items():
+                    if name not in given:  # a flag on the command line wins
+                        values[name] = value
             return command(fields=values, **kwargs)
 
         wrapped.__signature__ = inspect.Signature(params)
@@ -101,3 +130,55 @@ def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
         return wrapped
 
     return decorate
+
+
+CONFIG_HELP = (
+    "A TOML file of this command's settings, named as its options (batch_size or batch-size); "
+    "options given on the command line override it."
+)
+
+
+def read_config(path: Path, fields: list[Field]) -> dict[str, Any]:
+    """The settings of a --config TOML file, each checked against its field's type."""
+    import tomllib
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as e:
+        raise ValueError(f"--config '{path}': {e.strerror or e}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"--config '{path}' is not valid TOML ({e})") from None
+    by_name = {f.name: f for f in fields}
+    out = {}
+    for key, value in data.items():
+        name = key.replace("-", "_")
+        if name not in by_name:
+            known = ", ".join(f.name for f in fields)
+            raise ValueError(f"--config '{path}': unknown setting {key!r}; known: {known}")
+        out[name] = checked(by_name[name], value, path)
+    return out
+
+
+def checked(f: Field, value: Any, path: Path) -> Any:
+    """`value` if it fits the field's type (int, float, str, bool, a Literal's choices, or
+    None where the field may be None); else one clear error."""
+    kinds = typing.get_args(f.type) if typing.get_origin(f.type) in UNIONS else (f.type,)
+    for kind in kinds:
+        if kind is type(None) and value is None:
+            return value
+        if typing.get_origin(kind) is Literal and value in typing.get_args(kind):
+            return value
+        if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if kind in (int, str, bool) and type(value) is kind:
+            return value
+    want = " or ".join(
+        "one of " + ", ".join(map(repr, typing.get_args(k)))
+        if typing.get_origin(k) is Literal
+        else getattr(k, "__name__", str(k))
+        for k in kinds
+    )
+    raise ValueError(f"--config '{path}': {f.name} = {value!r}; expected {want}")
+
+
+UNIONS = (typing.Union, types.UnionType)

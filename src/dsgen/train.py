@@ -12,10 +12,12 @@ import dataclasses
 import io
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 import torch
 from torch.utils.data import DataLoader
@@ -31,12 +33,21 @@ from dsgen.stopping import Interrupted, Requests
 from dsgen.storage import jsondata, manifest
 from dsgen.storage.shards import atomic_write
 
-OPTIMISERS = ("adam", "adadelta", "sgd")
+Loss = Literal["dssim", "l1", "l2", "dssim+l1", "dssim+l2"]
+Init = Literal["he", "torch"]
+Optimiser = Literal["adam", "adadelta", "sgd"]
+Augment = Literal["auto", "none", "online"]
+Normalise = Literal["none", "stats"]
+Schedule = Literal["constant", "cosine"]
+Precision = Literal["auto", "fp32", "bf16", "fp16"]
+Device = Literal["auto", "cpu", "cuda"]
+"""The choices of TrainConfig's fields (the command line lists and completes them)."""
+OPTIMISERS = get_args(Optimiser)
 LEARNING_RATES = {"adam": 3e-3, "adadelta": 1.0, "sgd": 1e-2}
 """Default learning rates: Adam's measured best for these networks; ADADELTA needs none (1)."""
-NORMALISE = ("none", "stats")
-SCHEDULES = ("constant", "cosine")
-PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+NORMALISE = get_args(Normalise)
+SCHEDULES = get_args(Schedule)
+PRECISIONS = get_args(Precision)
 SSIM_WINDOW = 8
 """Side of the DSSIM loss's patches (`losses.ssim`): the smallest crop it can score."""
 
@@ -53,7 +64,7 @@ class TrainConfig:
     """Optimiser steps."""
     batch_size: int = 8
     """Examples per step."""
-    loss: str = "dssim"
+    loss: Loss = "dssim"
     """dssim (paper), l1, l2, dssim+l1 or dssim+l2 (Sec. 6.3)."""
     u0: int | None = None
     """Kernels on level 0 (default: the effect's Table 1 value)."""
@@ -61,9 +72,9 @@ class TrainConfig:
     """Levels (default: Table 1)."""
     kernel: int | None = None
     """Kernel size (default: Table 1)."""
-    init: str = "he"
+    init: Init = "he"
     """Weights: he (fan-in for leaky ReLUs, keeps every level alive) or torch (PyTorch's)."""
-    optimiser: str = "adam"
+    optimiser: Optimiser = "adam"
     """adam (measured best), adadelta (the paper's: decay 0.9) or sgd (momentum 0.9)."""
     lr: float | None = None
     """Learning rate (default: adam 0.003, adadelta 1, sgd 0.01)."""
@@ -77,24 +88,24 @@ class TrainConfig:
     """Batches of the val split per validation loss."""
     loader_workers: int = 0
     """Data-loader worker processes (0: decode in the training process)."""
-    augment: str = "auto"
+    augment: Augment = "auto"
     """online (a random dihedral transform per sample, as 'dsgen augment' bakes), none, or auto:
     online unless the data set is augmented already."""
-    device: str = "auto"
+    device: Device = "auto"
     """auto (cuda if available, else cpu), cpu or cuda."""
-    normalise: str = "stats"
+    normalise: Normalise = "stats"
     """stats: inputs conditioned per channel by the train split's mean and deviation (kept in
     the network, so shade and ONNX apply them); none: raw buffers as the paper feeds them."""
     crop: int = 128
     """Train on random square crops of this size (0: whole images, as the paper)."""
-    schedule: str = "cosine"
+    schedule: Schedule = "cosine"
     """Learning rate: cosine decay to 0 over --steps, or constant."""
     cache_mb: int = 4096
     """Decoded training samples kept in memory, MiB per loader process (0: decode every epoch)."""
     threads: int = 0
     """CPU threads (0: one per core that other processes leave free, chosen at the start; a
     resumed run keeps its count, so that it trains as an uninterrupted one)."""
-    precision: str = "auto"
+    precision: Precision = "auto"
     """Autocast of the forward pass: auto (fp16 with loss scaling on CUDA, bf16 on CPUs with
     AVX-512 BF16 / AMX, else fp32), fp32, bf16 (those CPUs, and GPUs) or fp16 (CUDA only)."""
 
@@ -214,11 +225,19 @@ def run_info(meta: dict) -> dict:
     }
 
 
-def saved_config(d: dict) -> TrainConfig:
+def saved_config(d: dict, run: Path) -> TrainConfig:
     """A run's config.json (or a checkpoint's config) as a TrainConfig, settings it predates
-    at their old meaning."""
+    at their old meaning, its data set's path (stored relative to the run) as seen from here."""
     d = {RENAMED.get(k, k): v for k, v in d.items() if k not in RUN_KEYS}
-    return TrainConfig(**{**LEGACY, **d})
+    cfg = TrainConfig(**{**LEGACY, **d})
+    return dataclasses.replace(cfg, data=os.path.normpath(Path(run) / cfg.data))
+
+
+def stored(cfg: TrainConfig, run: Path) -> dict:
+    """A config as config.json and checkpoints store it: the data set's path relative to the
+    run folder, so that moving both together keeps it right."""
+    data = os.path.relpath(Path(cfg.data).resolve(), Path(run).resolve())
+    return {**dataclasses.asdict(cfg), "data": Path(data).as_posix()}
 
 
 def resumed(cfg: TrainConfig, saved: TrainConfig) -> TrainConfig:
@@ -300,9 +319,10 @@ TB_SCALARS = ("loss", "dssim", "samples_per_s", "lr")
 
 
 class Log:
-    """Metrics as JSON lines and CSV; with tensorboard installed (`dsgen[tensorboard]`) also
-    TensorBoard scalars (train loss, samples/s and learning rate, val loss and DSSIM) and images
-    (network beside reference on val samples). Opened at step `step`, rows of later steps
+    """Metrics as JSON lines and CSV; with tensorboard installed
+    (`dsgen-deep-shading[tensorboard]`) also TensorBoard scalars (train loss, samples/s and
+    learning rate, val loss and DSSIM) and images (network beside reference on val samples).
+    Opened at step `step`, rows of later steps
     (logged after the checkpoint that a resume starts from) are dropped, so a resumed run's log
     equals an uninterrupted one's."""
 
@@ -396,7 +416,7 @@ def save_checkpoint(
         "optimiser": optimiser.state_dict(),
         "step": step,
         "train_s": train_s,
-        "config": dataclasses.asdict(cfg),
+        "config": stored(cfg, run),
         **info,
     }
     buffer = io.BytesIO()
@@ -467,7 +487,7 @@ def load_model(run: Path, device: str = "cpu", checkpoint: str = "best") -> Trai
         raise ValueError(f"--checkpoint must be best or last, got {checkpoint!r}")
     name = BEST if checkpoint == "best" and (Path(run) / BEST).is_file() else "checkpoint.pt"
     state = load_checkpoint(run, device, name)
-    cfg = saved_config(state["config"])
+    cfg = saved_config(state["config"], run)
     effect = state.get("effect") or old_run_effect(run, cfg)
     layout = Layout.from_json(state["layout"]) if "layout" in state else get_effect(effect).layout
     model = build(cfg, layout)
@@ -560,7 +580,7 @@ def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, dict]:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
     if saved.exists():
         try:
-            old = saved_config(json.loads(saved.read_text()))
+            old = saved_config(json.loads(saved.read_text()), run)
         except (json.JSONDecodeError, TypeError) as e:
             raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
         cfg = resumed(cfg, old)
@@ -669,7 +689,7 @@ def _train(cfg: TrainConfig, meta: dict, resume: bool, show_progress: bool, why:
     run = Path(cfg.out)
     if rank == 0:
         run.mkdir(parents=True, exist_ok=True)
-        saved = {**dataclasses.asdict(cfg), **run_info(meta)}
+        saved = {**stored(cfg, run), **run_info(meta)}
         atomic_write(run / "config.json", json.dumps(saved, indent=2))
         if device.type == "cpu":  # said once the run folder is there: errors stay one line
             print(f"train: {cfg.threads} CPU threads ({why})", file=sys.stderr)

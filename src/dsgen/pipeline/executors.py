@@ -213,7 +213,9 @@ def ray_map(
     try:
         import ray
     except ImportError:
-        raise ValueError("--executor ray needs Ray: pip install 'dsgen[ray]'") from None
+        raise ValueError(
+            "--executor ray needs Ray: pip install 'dsgen-deep-shading[ray]'"
+        ) from None
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, log_to_driver=False)

@@ -12,6 +12,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from dsgen.effects import get_effect
 from dsgen.effects.base import EffectSpec, make_params, params_to_json
@@ -22,6 +23,9 @@ from dsgen.seeds import NOISE_REPLICATES, check_sampler
 from dsgen.storage.manifest import FORMAT
 from dsgen.storage.shards import atomic_write
 
+EffectName = Literal["ao", "gi", "dof", "mb", "sss", "aa", "multi", "ibl", "do", "rs"]
+Sampler = Literal["sobol", "independent"]
+"""The choices of RenderConfig's fields (the command line lists and completes them)."""
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 HOLDOUT_SEED = 0x9E3779B9
 """What a held-out set adds to the view seed and to each test scene's generator seed."""
@@ -33,7 +37,7 @@ MAX_SPP = 2**31
 class RenderConfig:
     """Everything that determines a data set's bytes; saved as `render.json` beside it."""
 
-    effect: str
+    effect: EffectName
     """Effect: ao, gi, dof, mb, sss, aa, multi, ibl or do (see 'dsgen effects')."""
     scenes: tuple[str, ...] = ("all",)
     """Built-in names, train, test, all, or recipe paths."""
@@ -54,7 +58,7 @@ class RenderConfig:
     ones is capped by their noise; the test spp makes it measure quality."""
     seed: int = 0
     """Data set seed; every view's randomness derives from (seed, scene, view index)."""
-    sampler: str = "sobol"
+    sampler: Sampler = "sobol"
     """How references draw a pixel's samples: sobol (Owen-scrambled, stratified in every pair of
     dimensions; 3.7x to 38x fewer samples than white noise for its error at 64 spp) or
     independent (white noise)."""

@@ -18,13 +18,37 @@ NEUTRAL = {"rspec": (0.0, 0.0, 0.0), "rgloss": 1.0, "rscatt": (0.01, 0.01, 0.01)
 reflectance): no specular lobe, the recipes' default mean free path."""
 
 
+UNMAPPABLE = {
+    "SmoothConductor": "conductor",
+    "RoughConductor": "roughconductor",
+    "SmoothDielectric": "dielectric",
+    "RoughDielectric": "roughdielectric",
+    "ThinDielectric": "thindielectric",
+    "Hair": "hair",
+    "Measured": "measured",
+    "MeasuredPolarized": "measured_polarized",
+    "Polarizer": "polarizer",
+    "Retarder": "retarder",
+}
+"""Mitsuba BSDFs with no diffuse reflectance: read as dsgen's materials they would shade black,
+so a scene with one is refused."""
+
+
 def scene_materials(scene: mi.Scene) -> MaterialAt:
     """The MaterialAt of a Mitsuba scene: Rdiff is each BSDF's diffuse reflectance at the hit
-    (textures included); Rspec, Rgloss and Rscatt are a `dsgen_phong`'s own, else NEUTRAL."""
+    (textures included); Rspec, Rgloss and Rscatt are a `dsgen_phong`'s own, else NEUTRAL.
+    A BSDF with no diffuse reflectance (a metal, glass) is refused, naming its shape."""
     shapes = scene.shapes()
     rows = []
     for shape in shapes:
         bsdf = shape.bsdf()
+        kind = bsdf.class_name() if hasattr(bsdf, "class_name") else ""
+        if kind in UNMAPPABLE:
+            raise ValueError(
+                f"shape '{shape.id()}' has a '{UNMAPPABLE[kind]}' BSDF, which dsgen cannot map "
+                "(its shading reads a diffuse reflectance and a Phong lobe: it would render "
+                "black); expected diffuse, plastic, roughplastic, principled or dsgen_phong"
+            )
         if isinstance(bsdf, PhongBSDF):
             rows.append((tuple(bsdf.rspec), bsdf.rgloss, tuple(bsdf.rscatt)))
         else:

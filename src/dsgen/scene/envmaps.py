@@ -14,15 +14,17 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
+from dsgen import builtin
 from dsgen.storage.shards import atomic_write
 
 SUFFIXES = (".exr", ".hdr")
 
 
 def builtin_dir() -> Path:
-    """The built-in maps: $DSGEN_ENVMAPS, else `textures/env/` of the source checkout."""
+    """The built-in maps: $DSGEN_ENVMAPS, else the installed package's (the repository's
+    `textures/env/`)."""
     env = os.environ.get("DSGEN_ENVMAPS")
-    return Path(env) if env else Path(__file__).resolve().parents[3] / "textures" / "env"
+    return Path(env) if env else builtin.envmaps()
 
 
 def resolve(name: str) -> Path:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dsgen import builtin
 from dsgen.scene.meshes import MATERIAL_MODES, NORMAL_MODES, Import
 from dsgen.scene.model import (
     TEXTURE_MODES,
@@ -58,11 +59,12 @@ class Recipe:
 
 
 def builtin_dir() -> Path:
-    """The folder of built-in recipes: $DSGEN_SCENES, else `scenes/` of the source checkout."""
+    """The folder of built-in recipes: $DSGEN_SCENES, else the installed package's (the
+    repository's `scenes/`)."""
     env = os.environ.get("DSGEN_SCENES")
     if env and not Path(env).is_dir():
         raise SceneError(f"DSGEN_SCENES '{env}' is not a folder of scene recipes")
-    return Path(env) if env else Path(__file__).resolve().parents[3] / "scenes"
+    return Path(env) if env else builtin.scenes()
 
 
 def builtin_recipes() -> dict[str, Recipe]:

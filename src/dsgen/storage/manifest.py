@@ -26,8 +26,35 @@ def per_split(entries: list[dict]) -> dict[str, int]:
 
 
 def save(out: Path, manifest: dict) -> None:
-    """Write `manifest` as the dataset.json of `out`, atomically."""
+    """Write `manifest` as the dataset.json of `out`, and its dataset card, atomically."""
+    atomic_write(out / CARD, card(manifest))
     atomic_write(out / MANIFEST, jsondata.dumps(manifest, indent=2))
+
+
+CARD = "README.md"
+"""The data set's card: what it holds, and the split of each shard folder for Hugging Face
+`datasets.load_dataset(folder)` (which would otherwise also match timing/<split>/*.json)."""
+HF_SPLITS = {"train": "train", "val": "validation", "test": "test"}
+
+
+def card(manifest: dict) -> str:
+    """The dataset card of a manifest: YAML `configs` naming each split's shards, then a few
+    lines for people."""
+    present = [s for s in SPLITS if manifest.get("samples", {}).get(s)]
+    files = "".join(f'  - split: {HF_SPLITS[s]}\n    path: "{s}/*.tar"\n' for s in present)
+    counts = ", ".join(f"{s} {manifest['samples'][s]}" for s in present) or "none"
+    spp = manifest.get("spp", {})
+    return (
+        f"---\nconfigs:\n- config_name: default\n  data_files:\n{files}---\n\n"
+        f"# dsgen data set: {manifest.get('effect')}\n\n"
+        f"Samples: {counts}. Resolution {manifest.get('resolution')}, reference spp "
+        f"{', '.join(f'{k} {v}' for k, v in spp.items())}, sampler "
+        f"{manifest.get('sampler', 'independent')}.\n\n"
+        f"Attributes {', '.join(manifest.get('attributes', {}))}; reference "
+        f"{', '.join(manifest.get('reference', {}))}. Each shard is a WebDataset tar: "
+        "`<key>.attrs.exr`, `<key>.ref.exr`, `<key>.json`. `dataset.json` is the manifest "
+        "(checksums, configs, versions); this card is written from it.\n"
+    )
 
 
 def write(

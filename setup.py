@@ -1,0 +1,9 @@
+"""The package list (the rest is pyproject.toml): dsgen's packages from src/, and the top-level
+scenes/ and textures/ folders mapped into it as dsgen._scenes and dsgen._textures, so that a
+wheel carries the built-in scenes and maps (found with importlib.resources)."""
+
+from setuptools import find_packages, setup
+
+ASSETS = {"dsgen._scenes": "scenes", "dsgen._textures": "textures"}
+
+setup(packages=[*find_packages("src"), *ASSETS], package_dir={"": "src", **ASSETS})
