@@ -5,7 +5,7 @@ STAMP   := .venv/.installed
 DEMO    := data/demo-ao
 RUN     := data/runs/demo-ao
 
-.PHONY: setup demo test bench lint clean llvm reproduce docs
+.PHONY: setup demo test bench lint clean llvm reproduce docs table1
 
 EFFECT  ?= ao
 PROFILE ?= cpu
@@ -50,6 +50,11 @@ docs: setup $(DOCS)
 $(DOCS): pyproject.toml
 	$(PIP) install -q -e ".[docs]"
 	touch $(DOCS)
+
+# Table 1 from the runs `make reproduce` left at PROFILE: bench/results/table1-PROFILE.md, .json
+# and plots (learning curves, quality against time).
+table1: setup
+	cd bench && ../$(PY) bench_table1.py --profile $(PROFILE)
 
 # Run the test suite (tiny renders; `-m slow` for the longer ones).
 test: setup

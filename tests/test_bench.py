@@ -44,3 +44,11 @@ def test_bench_sampler_refuses_an_unknown_effect_or_a_tiny_size_in_one_line():
         assert bad in line and "expected" in line
     after = {p: p.read_bytes() for p in results.glob("sampler.*")} if results.is_dir() else {}
     assert after == before
+
+
+def test_bench_table1_refuses_a_root_without_evaluated_runs_in_one_line(tmp_path):
+    (tmp_path / "runs" / "ao").mkdir(parents=True)  # trained perhaps, but not evaluated
+    got = run("--root", str(tmp_path), script="bench_table1.py")
+    assert got.returncode == 2 and got.stdout == ""
+    (line,) = got.stderr.splitlines()
+    assert str(tmp_path) in line and "no evaluated runs" in line

@@ -773,7 +773,9 @@ def loop(
                 log.write(last)
             if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):
                 val = validate(s.model, s.val_ds, cfg, loss_fn, device)
-                log.write({"step": step, "split": "val", "val_spp": val_spp, **val})
+                log.write(
+                    {"step": step, "split": "val", "val_spp": val_spp, "train_s": elapsed, **val}
+                )
                 if val["dssim"] < s.best_dssim:
                     s.best_dssim = val["dssim"]
                     best = {**info, "val": val}

@@ -1,0 +1,222 @@
+"""Table 1 at a profile, from the runs `make reproduce EFFECT=... PROFILE=...` left behind: per
+effect the network (best.pt, chosen on val) and every same-time classic shader on the test
+scenes and on the held-out set, their ms per 768 x 512 frame, the paper's values, the time from
+the start of the reproduction to the first validation where the network beats the best
+same-time shader on val; learning curves (val SSIM against steps and against training time,
+the shaders' val SSIM as lines) and a quality-time plot (test SSIM against ms for every rung of
+every ladder, and the network at each trained width). Writes results/table1-<profile>.md, .json
+and the PNGs beside them. Runs at other widths are found as runs/<effect>-u0<N>."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from bench_sampler import RESULTS, machine_header
+
+from dsgen.evaluate import method, score_baseline
+from dsgen.report import PAPER, row
+from dsgen.storage import manifest
+from dsgen.train import load_model
+
+PRODUCTION = (
+    "Published production costs, for scale (GPU shaders, not these torch ones on a CPU): XeGTAO "
+    "High 0.56 ms at 1920 x 1080 on an RTX 2060 (Intel's XeGTAO README); the paper's networks "
+    "ran 1.8 to 80 ms at 768 x 512 on a 2016 GPU (Table 1)."
+)
+
+
+def val_curve(run: Path) -> list[dict]:
+    """Val rows of a run's metrics: step, training seconds (from the nearest train row when the
+    val row predates recording it), SSIM = 1 - 2 DSSIM."""
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    train_s = {r["step"]: r["train_s"] for r in rows if r["split"] == "train" and "train_s" in r}
+    out = []
+    for r in rows:
+        if r["split"] != "val":
+            continue
+        near = min(train_s, key=lambda s: abs(s - r["step"]), default=None)
+        seconds = r.get("train_s", train_s.get(near))
+        out.append({"step": r["step"], "train_s": seconds, "ssim": 1 - 2 * r["dssim"]})
+    return out
+
+
+def render_s(ds: Path) -> float:
+    """Seconds the data set's views took to render (per-view times summed: no start-up)."""
+    total = 0.0
+    for path in (ds / "timing").rglob("*.json"):
+        total += sum(sum(v.values()) for v in json.loads(path.read_text()).values())
+    return total
+
+
+def same_time_val(ds: Path, table: dict) -> dict[str, float]:
+    """Each classic shader's val SSIM at the setting the same-time walk chose for it."""
+    meta = manifest.read(ds)
+    out = {}
+    for name, chosen in table.get("same_time", {}).get("methods", {}).items():
+        m = method(name, meta, chosen["params"])
+        out[name] = score_baseline(ds, "val", m)["overall"][f"{name}_ssim"]
+    return out
+
+
+def ladder_points(ds: Path, table: dict) -> dict[str, list[dict]]:
+    """Test SSIM of every timed rung of every shader's ladder, with its ms."""
+    meta = manifest.read(ds)
+    out = {}
+    for name, chosen in table.get("same_time", {}).get("methods", {}).items():
+        points = []
+        for rung in chosen["ladder"]:
+            params = {**chosen["params"], **rung["params"]}
+            m = method(name, meta, params)
+            ssim = score_baseline(ds, "test", m)["overall"][f"{name}_ssim"]
+            points.append({"params": rung["params"], "ms": rung["ms"], "ssim": ssim})
+        out[name] = points
+    return out
+
+
+def effect_result(root: Path, effect: str) -> dict:
+    run, ds = root / "runs" / effect, root / effect
+    table = json.loads((run / "eval-test.json").read_text())
+    curve = val_curve(run)
+    shaders = same_time_val(ds, table)
+    best = max(shaders.values(), default=None)
+    first = next((c for c in curve if best is not None and c["ssim"] > best), None)
+    holdout = root / "holdout" / effect
+    setup_s = render_s(ds) + (render_s(holdout) if holdout.is_dir() else 0.0)
+    widths = []
+    for other in sorted((root / "runs").glob(f"{effect}*")):
+        if (other / "eval-test.json").is_file():
+            t = json.loads((other / "eval-test.json").read_text())
+            net = load_model(other)
+            widths.append(
+                {
+                    "run": other.name,
+                    "u0": net.cfg.u0,
+                    "ssim": t["overall"]["ssim"],
+                    "ms": t.get("same_time", {}).get("network_ms"),
+                }
+            )
+    return {
+        "row": row(run),
+        "curve": curve,
+        "val_shaders": shaders,
+        "time_to_shader_s": None if first is None else setup_s + first["train_s"],
+        "render_s": setup_s,
+        "first_win_step": None if first is None else first["step"],
+        "ladders": ladder_points(ds, table),
+        "widths": widths,
+    }
+
+
+def plots(effect: str, result: dict, out: Path) -> list[str]:
+    """The learning curves and the quality-time plot of one effect, as PNGs in `out`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curve = result["curve"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, label in ((axes[0], "step", "steps"), (axes[1], "train_s", "training minutes")):
+        xs = [c[key] / (60 if key == "train_s" else 1) for c in curve]
+        ax.plot(xs, [c["ssim"] for c in curve], "k-", label="network (val)")
+        for i, (name, ssim) in enumerate(result["val_shaders"].items()):
+            ax.axhline(ssim, ls="--", lw=1, color=f"C{i}", label=f"{name} (same time)")
+        ax.set_xlabel(label)
+        ax.set_ylabel("val SSIM")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{effect}: learning curves")
+    fig.tight_layout()
+    names = [f"table1-{effect}-curves.png", f"table1-{effect}-quality-time.png"]
+    fig.savefig(out / names[0], dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for i, (name, points) in enumerate(result["ladders"].items()):
+        points = sorted(points, key=lambda p: p["ms"])  # ladders are in setting order
+        xs, ys = [p["ms"] for p in points], [p["ssim"] for p in points]
+        ax.plot(xs, ys, "o-", color=f"C{i}", label=f"{name} (ladder)")
+    nets = [w for w in result["widths"] if w["ms"] is not None]
+    ax.plot([w["ms"] for w in nets], [w["ssim"] for w in nets], "k*", ms=10, label="network (u0)")
+    for w in nets:
+        ax.annotate(f"u0 {w['u0']}", (w["ms"], w["ssim"]), fontsize=7)
+    ax.set_xscale("log")
+    ax.set_xlabel("ms per 768 x 512 frame")
+    ax.set_ylabel("test SSIM")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{effect}: quality against time")
+    fig.tight_layout()
+    fig.savefig(out / names[1], dpi=110)
+    plt.close(fig)
+    return names
+
+
+def _f(v, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def markdown(results: dict, head: list[str], commands: list[str]) -> list[str]:
+    lines = [*head, "", "Commands:", "", *[f"    {c}" for c in commands], ""]
+    lines += [
+        "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
+        "| held-out: network / shader | checkpoint | time to a shader | paper SSIM | paper ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for effect, r in results.items():
+        w, h = r["row"], r["row"]["holdout"]
+        held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
+        ttl = r["time_to_shader_s"]
+        lines.append(
+            f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
+            f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
+            f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} "
+            f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
+            f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} |"
+        )
+    lines += ["", PRODUCTION, ""]
+    lines.append(
+        "The classic shaders are dsgen's torch implementations, timed on the same device as the "
+        "network; a same-time margin on a CPU says nothing of a GPU one. The network is best.pt "
+        "(lowest val DSSIM), scored once on test and once on the held-out set. Time to a shader: "
+        "the views' render seconds (data set and held-out set, summed per view) plus the "
+        "training seconds to the first validation beating the best same-time shader on val."
+    )
+    for effect in results:
+        lines += ["", f"![{effect} learning curves](table1-{effect}-curves.png)"]
+        lines += [f"![{effect} quality against time](table1-{effect}-quality-time.png)"]
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", default="cpu", help="the make reproduce profile")
+    parser.add_argument("--root", type=Path, default=None, help="default data/reproduce/PROFILE")
+    args = parser.parse_args()
+    root = args.root or Path(__file__).resolve().parents[1] / "data/reproduce" / args.profile
+    runs = sorted(p.name for p in (root / "runs").glob("*") if (p / "eval-test.json").is_file())
+    effects = [e for e in runs if e in PAPER]
+    if not effects:
+        print(
+            f"--root '{root}': no evaluated runs in runs/; expected make reproduce's",
+            file=sys.stderr,
+        )
+        sys.exit(2)
+    results = {e: effect_result(root, e) for e in effects}
+    RESULTS.mkdir(exist_ok=True)
+    for e, r in results.items():
+        plots(e, r, RESULTS)
+    head = machine_header(f"Table 1 at the {args.profile} profile")
+    commands = [f"make reproduce EFFECT={e} PROFILE={args.profile}" for e in effects]
+    commands.append(f"cd bench && ../.venv/bin/python bench_table1.py --profile {args.profile}")
+    text = "\n".join(markdown(results, head, commands)) + "\n"
+    print(text)
+    name = f"table1-{args.profile}"
+    (RESULTS / f"{name}.md").write_text(text)
+    (RESULTS / f"{name}.json").write_text(
+        json.dumps({"header": head, "commands": commands, "results": results}, indent=1)
+    )
+
+
+if __name__ == "__main__":
+    main()
