@@ -36,7 +36,9 @@ esac
 # set of them rebuilt from other seeds, which nothing was tuned on.
 "$dsgen" render --effect "$effect" "${render[@]}" --out "$data"
 "$dsgen" render --effect "$effect" "${render[@]}" --scenes test --holdout --out "$holdout"
-"$dsgen" train "$data" --out "$run" "${train[@]}" --resume
+# TRAIN_ARGS: more train options, e.g. TRAIN_ARGS="--threads 2" for a resume on a quiet machine.
+read -r -a extra <<< "${TRAIN_ARGS:-}"
+"$dsgen" train "$data" --out "$run" "${train[@]}" "${extra[@]}" --resume
 "$dsgen" evaluate "$run" "$data" --split test --baseline all --same-time --device auto
 "$dsgen" evaluate "$run" "$holdout" --split test --baseline all --same-time --device auto
 "$dsgen" report "$run"

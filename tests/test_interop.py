@@ -326,6 +326,12 @@ def test_hugging_face_load_dataset_reads_a_data_set_folder_as_written(tmp_path, 
         if k == row["__key__"]
     ]  # fmt: skip
     assert row["ref.exr"] == members["ref.exr"]
+    # A data set from before cards: `dsgen upgrade` writes its card, nothing else.
+    (tmp_path / "ao/README.md").unlink()
+    kept = {p: p.read_bytes() for p in (tmp_path / "ao").rglob("*") if p.is_file()}
+    r = CliRunner().invoke(app, ["upgrade", str(tmp_path / "ao")])
+    assert r.exit_code == 0 and "shards and manifest kept" in r.output, r.output
+    assert {p: p.read_bytes() for p in kept} == kept and (tmp_path / "ao/README.md").is_file()
 
 
 def test_opencv_cannot_read_attribute_files_as_the_docs_say(shards):

@@ -409,7 +409,7 @@ def upgrade_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.
 
     found, converted = upgrade(dataset)
     if found == FORMAT:
-        typer.echo(f"{dataset}: in format {FORMAT} already; nothing to do")
+        typer.echo(f"{dataset}: in format {FORMAT} already; shards and manifest kept")
     else:
         typer.echo(f"{dataset}: format {found} -> {FORMAT}, {converted} shards converted")
 

@@ -61,13 +61,16 @@ def convert_sample(key: str, members: dict[str, bytes], where: str) -> dict[str,
 
 def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
     """Convert data set `ds` to manifest.FORMAT in place; (the format it was in, shards this
-    call converted). A data set in this format already is left as it is."""
+    call converted). A data set in this format already keeps its shards and manifest; only a
+    missing dataset card (README.md, from before cards) is written."""
     ds = Path(ds)
     meta = manifest.read(ds, any_format=True)
     found = meta.get("format", 1)
     marker = ds / MARKER
     if found == manifest.FORMAT:
         marker.unlink(missing_ok=True)  # an upgrade stopped after its last write
+        if not (ds / manifest.CARD).exists():
+            atomic_write(ds / manifest.CARD, manifest.card(meta))
         return found, 0
     if found != 1:
         manifest.check_format(found, ds)
