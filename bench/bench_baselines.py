@@ -14,12 +14,13 @@ from pathlib import Path
 import torch
 from bench_ao import header
 
-from dsgen import backend, timing
-from dsgen.baselines import Frame, for_effect
+from dsgen import backend
+from dsgen.assess import timing
+from dsgen.assess.baselines import Frame, for_effect
+from dsgen.assess.evaluate import device_name
 from dsgen.effects import EFFECTS
-from dsgen.evaluate import device_name
-from dsgen.loader import ShardDataset
-from dsgen.model import DeepShader
+from dsgen.learn.loader import ShardDataset
+from dsgen.learn.model import DeepShader
 from dsgen.pipeline.plan import RenderConfig
 from dsgen.storage import manifest
 

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from bench_sampler import RESULTS, machine_header
 
-from dsgen.evaluate import method, score_baseline
-from dsgen.report import PAPER, row
+from dsgen.assess.evaluate import method, score_baseline
+from dsgen.assess.report import PAPER, row
+from dsgen.learn.train import load_model
 from dsgen.storage import manifest
-from dsgen.train import load_model
 
 PRODUCTION = (
     "Published production costs, for scale (GPU shaders, not these torch ones on a CPU): XeGTAO "

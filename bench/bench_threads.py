@@ -24,8 +24,8 @@ import sys, time, torch
 sys.path.insert(0, {bench!r})
 from bench_train import step_rate
 from dsgen import threads
-from dsgen.model import DeepShader
-from dsgen.timing import network_ms
+from dsgen.learn.model import DeepShader
+from dsgen.assess.timing import network_ms
 policy = {policy!r}
 if policy != "default":
     torch.set_num_threads(threads.choose(int(policy)).threads)

@@ -14,13 +14,13 @@ import torch
 from bench_ao import SCENE, header
 
 from dsgen import backend
+from dsgen.assess.timing import network_ms
 from dsgen.effects import EFFECTS
-from dsgen.loader import ShardDataset
-from dsgen.losses import dssim
-from dsgen.model import DeepShader, parameter_count
+from dsgen.learn.loader import ShardDataset
+from dsgen.learn.losses import dssim
+from dsgen.learn.model import DeepShader, parameter_count
+from dsgen.learn.train import TrainConfig, train
 from dsgen.pipeline.plan import RenderConfig
-from dsgen.timing import network_ms
-from dsgen.train import TrainConfig, train
 
 BATCH = 8
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dsgen.baselines.base import Frame
+from dsgen.assess.baselines.base import Frame
 from dsgen.camera import Camera, look_at
 
 

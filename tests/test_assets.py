@@ -194,7 +194,7 @@ def test_the_monastery_is_a_real_asset(monastery):
 def test_every_effect_renders_the_monastery_with_every_invariant(monastery, effect):
     """Smooth normals on a real model keep every attribute invariant (Ns . Ps < 0 by the bending
     rule), and each effect's reference is finite and in its range."""
-    from dsgen.datasets import check_sample
+    from dsgen.datasets.checks import check_sample
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import make_params
     from tests.test_attributes import check_invariants

@@ -152,7 +152,7 @@ def test_group_table_and_round_trips(rendered):
 
 
 def test_online_transform_equals_the_baked_sample(recipe, tmp_path, mi):
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
     from dsgen.pipeline.run import render_dataset
 
     cfg = tiny(recipe, "ao", views=2, attributes="all")
@@ -208,7 +208,7 @@ def test_a_mirrored_scene_renders_as_the_flipped_image(mi):
 
 
 def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
     from dsgen.pipeline.run import render_dataset
 
     render_dataset(tiny(recipe, "ibl"), tmp_path / "ibl", show_progress=False)
@@ -270,7 +270,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
     from typer.testing import CliRunner
 
     from dsgen.cli import app
-    from dsgen.datasets import verify
+    from dsgen.datasets.checks import verify
     from dsgen.storage import exr, manifest
     from dsgen.storage.shards import ShardWriter
 
@@ -329,7 +329,8 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
 
 
 def test_stats_and_merge(recipe, tmp_path, mi):
-    from dsgen.datasets import merge, stats
+    from dsgen.datasets.merging import merge
+    from dsgen.datasets.statistics import stats
     from dsgen.pipeline.run import render_dataset
 
     dataset_with_shards(recipe, tmp_path / "x", views=4)
@@ -353,7 +354,8 @@ def test_merge_of_two_scenes_copies_every_shard_and_verifies(recipe, tmp_path, m
     """The success path: two data sets of one effect and layout but different scenes merge into
     one whose shards are the inputs' bytes, whose counts and scenes are the sums, and which
     `verify` finds healthy."""
-    from dsgen.datasets import merge, verify
+    from dsgen.datasets.checks import verify
+    from dsgen.datasets.merging import merge
     from dsgen.pipeline.run import render_dataset
     from dsgen.storage import manifest
 

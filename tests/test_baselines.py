@@ -14,13 +14,13 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from dsgen import timing
-from dsgen.baselines import BASELINES, BaselineSpec, Frame, for_effect, get_baseline
-from dsgen.baselines.common import pixel_centres, project
+from dsgen.assess import timing
+from dsgen.assess.baselines import BASELINES, BaselineSpec, Frame, for_effect, get_baseline
+from dsgen.assess.baselines.common import pixel_centres, project
+from dsgen.assess.evaluate import method, score
 from dsgen.cli import app
 from dsgen.effects import EFFECTS, RENDERED
-from dsgen.evaluate import method, score
-from dsgen.loader import ShardDataset
+from dsgen.learn.loader import ShardDataset
 from dsgen.storage import manifest
 
 CLASSIC = [s for s in BASELINES.values() if s.name != "trivial"]
@@ -273,9 +273,9 @@ def test_evaluate_command_bad_baseline_settings(test_sets, tmp_path, args, messa
 
 
 def test_evaluate_same_time_and_report(tmp_path, mi):
+    from dsgen.learn.train import TrainConfig, train
     from dsgen.pipeline.plan import RenderConfig
     from dsgen.pipeline.run import render_dataset
-    from dsgen.train import TrainConfig, train
 
     ds = tmp_path / "ao"
     cfg = RenderConfig(

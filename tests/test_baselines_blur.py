@@ -10,10 +10,10 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from dsgen.baselines import gtao
-from dsgen.baselines.base import Frame
-from dsgen.baselines.common import depth_aware_blur
-from dsgen.baselines.gtao import normalize
+from dsgen.assess.baselines import gtao
+from dsgen.assess.baselines.base import Frame
+from dsgen.assess.baselines.common import depth_aware_blur
+from dsgen.assess.baselines.gtao import normalize
 from tests.screen import planes_frame
 from tests.test_baselines_ao import (
     SPECS,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from dsgen.baselines import dof, mb, multi
-from dsgen.baselines.base import Frame
+from dsgen.assess.baselines import dof, mb, multi
+from dsgen.assess.baselines.base import Frame
 from dsgen.camera import Camera, look_at
 from tests.screen import planes_frame
 

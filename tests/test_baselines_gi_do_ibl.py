@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from dsgen.baselines import environment, ibl, ssdo, ssgi
-from dsgen.baselines.base import Frame
+from dsgen.assess.baselines import environment, ibl, ssdo, ssgi
+from dsgen.assess.baselines.base import Frame
 from dsgen.scene import envmaps
 from tests.screen import planes_frame
 from tests.test_ao import ao_closed_form

@@ -9,8 +9,8 @@ import torch
 import trimesh
 from scipy.integrate import quad
 
-from dsgen.baselines import fxaa, sss
-from dsgen.baselines.base import Frame
+from dsgen.assess.baselines import fxaa, sss
+from dsgen.assess.baselines.base import Frame
 from dsgen.camera import Camera, look_at
 from dsgen.effects import burley
 from tests.helpers import view_context

@@ -14,7 +14,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from dsgen.cli import app
-from dsgen.datasets import verify
+from dsgen.datasets.checks import verify
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 
@@ -129,7 +129,7 @@ def test_the_middlebury_motorcycle_ingests_into_healthy_normals(tmp_path):
 
 def test_an_rs_network_trains_resumes_and_evaluates(rendered, tmp_path):
     from dsgen.effects import EFFECTS
-    from dsgen.model import DeepShader, parameter_count
+    from dsgen.learn.model import DeepShader, parameter_count
 
     layout = EFFECTS["rs"].layout
     net = DeepShader(layout.in_channels, layout.out_channels, 16, 5, 5)

@@ -399,7 +399,7 @@ def test_a_broken_recipe_in_dsgen_scenes_is_one_line(tmp_path, monkeypatch):
     "module, cls, command, passed",
     [
         ("dsgen.pipeline.plan", "RenderConfig", "render", {"scenes", "texture_dirs", "params"}),
-        ("dsgen.train", "TrainConfig", "train", {"data", "out"}),
+        ("dsgen.learn.train", "TrainConfig", "train", {"data", "out"}),
     ],
 )
 def test_config_options_are_the_dataclass_fields(module, cls, command, passed):

@@ -14,8 +14,8 @@ import torch
 from typer.testing import CliRunner
 
 from dsgen import threads
+from dsgen.assess.evaluate import round_robin
 from dsgen.cli import app
-from dsgen.evaluate import round_robin
 from dsgen.pipeline.plan import HOLDOUT_SEED, holdout_recipes
 from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import builtin_recipes, load
@@ -191,7 +191,7 @@ def test_a_holdout_set_has_other_views_and_is_evaluated_apart(recipes, data, run
     assert meta["samples"]["test"] == 4 and meta["samples"]["train"] == 0
 
     def cameras(ds):
-        from dsgen.loader import ShardDataset
+        from dsgen.learn.loader import ShardDataset
 
         return {k: json.dumps(j["camera"]) for k, _, _, j in ShardDataset(ds, "test").samples()}
 

@@ -112,7 +112,7 @@ def test_webdataset_iterates_base_and_augmented_samples_with_the_same_json_keys(
     key as `source`), so a loader that fixes its schema from the first sample drops nothing."""
     import webdataset as wds
 
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
 
     ds = tmp_path / "ao"
     shutil.copytree(shards["ao"][0].parents[1] / "ao", ds)
@@ -187,7 +187,7 @@ def test_format1_data_is_refused_with_the_upgrade_command(tmp_path, args):
 
 def old_values(ds: Path) -> dict[str, tuple]:
     """Every sample of a format-1 data set decoded under format 1's channel names."""
-    from dsgen.upgrade import FORMAT_1
+    from dsgen.datasets.upgrade import FORMAT_1
 
     out = {}
     for shard in sorted(ds.glob("*/*.tar")):
@@ -204,7 +204,7 @@ def old_values(ds: Path) -> dict[str, tuple]:
 def test_upgrade_converts_format1_losslessly(tmp_path, effect, mi):
     """Same values bit for bit under the new names, the keys every sample now has, a healthy
     data set that every command reads; a second run has nothing to do."""
-    from dsgen.datasets import verify
+    from dsgen.datasets.checks import verify
     from dsgen.storage import manifest
 
     ds = copy_format1(tmp_path, effect)
@@ -237,7 +237,7 @@ def test_upgrade_converts_format1_losslessly(tmp_path, effect, mi):
 def test_an_interrupted_upgrade_resumes_to_the_same_bytes(tmp_path, monkeypatch):
     """Stopped after its first shard (the new checksum recorded, the shard renamed), a rerun
     converts the rest and ends with the bytes of an uninterrupted upgrade."""
-    from dsgen import upgrade
+    from dsgen.datasets import upgrade
 
     whole = copy_format1(tmp_path / "a", "ao")
     upgrade.upgrade(whole, show_progress=False)

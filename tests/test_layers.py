@@ -39,12 +39,14 @@ LAYERS = [
         "dsgen.render.estimate",
     ),
     ("dsgen.effects",),
-    ("dsgen.sample", "dsgen.views"),
+    ("dsgen.sample", "dsgen.views", "dsgen.augment"),
     ("dsgen.pipeline",),
+    ("dsgen.datasets", "dsgen.learn"),
+    ("dsgen.assess",),
 ]
 """The layers, bottom first (the package's own `dsgen/__init__.py`, its version, is at the
-bottom); every other module (data-set tools, loader, training, evaluation, baselines, cli) sits
-above them."""
+bottom): data-set tools and training above the render pipeline, assessment (baselines,
+evaluation, timing, report) above them; every other module (cli, entry) sits on top."""
 
 
 def module_name(path: Path) -> str:
@@ -106,6 +108,23 @@ def test_no_module_imports_a_layer_above_its_own():
         f"{a} -> {b}" for a, targets in imports().items() for b in targets if layer(b) > layer(a)
     )
     assert upward == []
+
+
+def test_the_rooms_keep_to_themselves():
+    """datasets/ and learn/ import nothing of assess/ nor of each other, render/ no effect, and
+    only the entry point imports the command line."""
+    graph = imports()
+    crossing = sorted(
+        f"{a} -> {b}"
+        for a, targets in graph.items()
+        for b in targets
+        if (a.startswith(("dsgen.datasets", "dsgen.learn")) and b.startswith("dsgen.assess"))
+        or (a.startswith("dsgen.datasets") and b.startswith("dsgen.learn"))
+        or (a.startswith("dsgen.learn") and b.startswith("dsgen.datasets"))
+        or (a.startswith("dsgen.render") and b.startswith("dsgen.effects"))
+    )
+    assert crossing == []
+    assert {a for a, t in graph.items() if "dsgen.cli" in t} == {"dsgen.entry"}
 
 
 def test_the_graph_sees_function_level_imports():

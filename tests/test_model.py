@@ -11,8 +11,8 @@ import torch
 from skimage.metrics import structural_similarity
 
 from dsgen.effects import EFFECTS
-from dsgen.losses import LOSSES, dssim, get_loss, ssim
-from dsgen.model import DeepShader, parameter_count
+from dsgen.learn.losses import LOSSES, dssim, get_loss, ssim
+from dsgen.learn.model import DeepShader, parameter_count
 
 TABLE_1 = {
     "ao": 71e3,
@@ -111,6 +111,6 @@ def test_losses_vanish_on_identical_images_and_dssim_is_bounded():
 
 
 def test_the_trainer_imports_no_renderer():
-    code = "import sys, dsgen.train, dsgen.evaluate; print('mitsuba' in sys.modules)"
+    code = "import sys, dsgen.learn.train, dsgen.assess.evaluate; print('mitsuba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

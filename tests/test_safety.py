@@ -608,7 +608,7 @@ def test_an_envmap_that_is_not_2_to_1_gets_a_warning(tmp_path, mi):
 )
 def test_verify_applies_each_buffers_schema_rule(buffer, value, problem):
     """The validity rules come from the schema table: one wrong value each is reported."""
-    from dsgen.datasets import check_sample
+    from dsgen.datasets.checks import check_sample
 
     arrays = {
         "mask": np.ones((4, 4, 1), np.float32),

@@ -209,7 +209,7 @@ def test_augment_on_ray_equals_local(recipe, sequential, tmp_path):
     import shutil
 
     ray = pytest.importorskip("ray")
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
 
     shutil.copytree(sequential, tmp_path / "local")
     shutil.copytree(sequential, tmp_path / "ray")

@@ -13,10 +13,10 @@ import torch
 
 from dsgen import augment
 from dsgen.effects import EFFECTS, RENDERED
-from dsgen.loader import ShardDataset, examples
+from dsgen.learn.loader import ShardDataset, examples
+from dsgen.learn.train import TrainConfig, load_model, train
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
-from dsgen.train import TrainConfig, load_model, train
 from tests.helpers import ball, ground, tiny, write_recipe
 
 
@@ -69,7 +69,7 @@ def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
 
 def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     """200 steps on the AO train split (a few 16x16 views) cut the training DSSIM far down."""
-    from dsgen.losses import dssim
+    from dsgen.learn.losses import dssim
 
     cfg = TrainConfig(
         data=str(datasets["ao"]),
@@ -86,7 +86,7 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     y = torch.stack([b[1] for b in batch])
     torch.manual_seed(1)
     from dsgen.effects import EFFECTS
-    from dsgen.train import build
+    from dsgen.learn.train import build
 
     untrained = build(cfg.resolved(), EFFECTS["ao"].layout)
     with torch.no_grad():
@@ -102,7 +102,7 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
 def test_online_augmentation_gives_the_baked_tensors(datasets, tmp_path, effect):
     """The loader's online transform gives exactly the tensors of `dsgen augment`'s baked
     samples (reordered buffers exact, motion rounded as a shard stores it)."""
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
 
     augment_dataset(datasets[effect], tmp_path / "six", show_progress=False)
     layout = EFFECTS[effect].layout
@@ -133,7 +133,7 @@ def test_loader_splits_shards_across_ranks(datasets, monkeypatch):
 def test_evaluate_shade_and_export(datasets, tmp_path):
     import onnxruntime
 
-    from dsgen.evaluate import evaluate, export_onnx, method, predict, shade
+    from dsgen.assess.evaluate import evaluate, export_onnx, method, predict, shade
     from dsgen.storage import exr, manifest
 
     train(
@@ -177,7 +177,7 @@ def test_export_names_its_inputs_and_warns_of_nothing(datasets, tmp_path):
 
     import onnx
 
-    from dsgen.evaluate import export_onnx
+    from dsgen.assess.evaluate import export_onnx
 
     cfg = TrainConfig(data=str(datasets["gi"]), out=str(tmp_path / "g"), steps=1, batch_size=2)
     train(cfg, show_progress=False)
@@ -252,7 +252,7 @@ def recipe_of(datasets) -> tuple[str, ...]:
 def test_colour_inputs_are_not_conditioned(datasets):
     """dof reads DfocalB, Ds and L (mono: one channel): L keeps the identity whatever its
     range, the geometric channels get their own mean and deviation."""
-    from dsgen.loader import input_statistics
+    from dsgen.learn.loader import input_statistics
 
     layout = EFFECTS["dof"].layout
     assert layout.colour_channels() == [False, False, True]
@@ -265,8 +265,8 @@ def test_colour_inputs_are_not_conditioned(datasets):
 def test_input_statistics_are_kept_in_the_network_and_the_onnx_graph(datasets, tmp_path):
     import onnxruntime
 
-    from dsgen.evaluate import export_onnx
-    from dsgen.loader import input_statistics
+    from dsgen.assess.evaluate import export_onnx
+    from dsgen.learn.loader import input_statistics
 
     ds = datasets["ao"]
     shift, scale = input_statistics(ds)
@@ -463,7 +463,7 @@ def test_a_resumed_run_keeps_its_recipe_and_refuses_a_different_one(datasets, tm
 
 
 def test_augment_auto_is_online_for_base_samples_and_refused_on_baked_data(datasets, tmp_path):
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
 
     base = dict(out=str(tmp_path / "x"))
     assert TrainConfig(data=str(datasets["ao"]), **base).resolved().augment == "online"
@@ -546,7 +546,7 @@ def test_tensorboard_logs_validation_rate_and_images(datasets, tmp_path):
 
 
 def test_export_without_onnx_names_the_extra(datasets, tmp_path, monkeypatch):
-    from dsgen.evaluate import export_onnx
+    from dsgen.assess.evaluate import export_onnx
 
     cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "r"), steps=1, batch_size=2)
     train(cfg, show_progress=False)

@@ -336,8 +336,8 @@ def preview(
     out: Annotated[Path | None, opt("Folder for the PNGs (default: DATASET/preview).")] = None,
 ):
     """Write PNG contact sheets: every stored attribute beside the reference, per sample."""
-    from dsgen.preview import SHEETS
-    from dsgen.preview import preview as make
+    from dsgen.datasets.preview import SHEETS
+    from dsgen.datasets.preview import preview as make
 
     if out is not None:
         guard.check_folder_out(out, [dataset])
@@ -366,7 +366,7 @@ def augment_cmd(
 ):
     """Rotate (90 degree steps) and flip every base sample, vectors transformed with the image."""
     from dsgen import augment
-    from dsgen.datasets import augment_dataset
+    from dsgen.datasets.augmenting import augment_dataset
 
     transforms = augment.ALL_EIGHT if all8 else augment.PAPER_SIX
     if out is not None:
@@ -389,7 +389,7 @@ def augment_cmd(
 @errors
 def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.")]):
     """Check checksums, channels, NaN/Inf, depths, normals, reference ranges and splits."""
-    from dsgen.datasets import verify
+    from dsgen.datasets.checks import verify
 
     problems = verify(dataset)
     for p in problems:
@@ -404,8 +404,8 @@ def verify_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder."
 @errors
 def upgrade_cmd(dataset: Annotated[Path, typer.Argument(help="A data set folder.")]):
     """Convert a data set written by an older dsgen to this format, in place and losslessly."""
+    from dsgen.datasets.upgrade import upgrade
     from dsgen.storage.manifest import FORMAT
-    from dsgen.upgrade import upgrade
 
     found, converted = upgrade(dataset)
     if found == FORMAT:
@@ -423,7 +423,7 @@ def stats_cmd(
     """How the references were sampled and their relative noise; per split and channel: min,
     mean, max and 1/50/99 % percentiles (surface pixels), and the NaN/Inf count."""
 
-    from dsgen.datasets import stats
+    from dsgen.datasets.statistics import stats
     from dsgen.storage import manifest
 
     if out and not out.parent.is_dir():
@@ -467,7 +467,7 @@ def merge_cmd(
     out: Annotated[Path, opt("The merged data set folder (new or empty).")],
 ):
     """Merge data sets of the same effect and channel layout into one."""
-    from dsgen.datasets import merge
+    from dsgen.datasets.merging import merge
 
     guard.check_folder_out(out, datasets)
     meta = merge(datasets, out)
@@ -477,7 +477,7 @@ def merge_cmd(
 
 @app.command("train")
 @errors
-@config_options("dsgen.train", "TrainConfig", exclude=("data", "out"))
+@config_options("dsgen.learn.train", "TrainConfig", exclude=("data", "out"))
 def train_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path, opt("The run folder (config, checkpoint, logs).")],
@@ -485,7 +485,7 @@ def train_cmd(
     resume: Annotated[bool, opt("Continue from the run's last checkpoint.")] = False,
 ):
     """Train the effect's Deep Shader (paper Sec. 4.2) on a data set's train split."""
-    from dsgen.train import TrainConfig, train
+    from dsgen.learn.train import TrainConfig, train
 
     guard.check_folder_out(out, [dataset])
     cfg = TrainConfig(data=str(dataset), out=str(out), **fields)
@@ -540,7 +540,7 @@ def evaluate_cmd(
     """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
     screen-space shaders (optionally at the network's run time)."""
     from dsgen import threads as cpu
-    from dsgen.evaluate import check_views, eval_name, evaluate, method
+    from dsgen.assess.evaluate import check_views, eval_name, evaluate, method
     from dsgen.storage import manifest
 
     cpu.check(threads)
@@ -576,7 +576,7 @@ def evaluate_cmd(
 
 def _expand(names: list[str], effect: str) -> list[str]:
     """'all' stands for every method of the effect, trivial first."""
-    from dsgen.baselines import for_effect
+    from dsgen.assess.baselines import for_effect
 
     out = []
     for n in names:
@@ -614,7 +614,7 @@ def baseline_cmd(
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
     from dsgen import threads as cpu
-    from dsgen.evaluate import baseline_output, check_views, method, score_baseline
+    from dsgen.assess.evaluate import baseline_output, check_views, method, score_baseline
     from dsgen.storage import manifest
 
     cpu.check(threads)
@@ -639,7 +639,7 @@ def baselines_cmd():
     """The classic screen-space shaders per effect: paper, settings, presets and ladder."""
     import dataclasses
 
-    from dsgen.baselines import BASELINES
+    from dsgen.assess.baselines import BASELINES
 
     for spec in sorted(BASELINES.values(), key=lambda s: (s.effect != "*", s.effect, s.name)):
         typer.echo(f"{spec.name:<16} {spec.effect:<6} {spec.description}")
@@ -663,7 +663,7 @@ def report_cmd(
     split: Annotated[Split, opt("The evaluated split.")] = "test",
 ):
     """Print the Table 1 rows of trained runs (Markdown), the paper's SSIM and ms beside."""
-    from dsgen.report import markdown, row
+    from dsgen.assess.report import markdown, row
 
     rows = [row(r, split) for r in runs]
     typer.echo(markdown(rows))
@@ -685,7 +685,7 @@ def shade_cmd(
     ],
 ):
     """Run a trained Deep Shader on samples' attribute buffers (the network loaded once)."""
-    from dsgen.evaluate import shade_all, shaded_name
+    from dsgen.assess.evaluate import shade_all, shaded_name
 
     if len(attrs) == 1 and not out.is_dir():
         if not out.parent.is_dir():
@@ -712,7 +712,7 @@ def export_cmd(
 ):
     """Export a trained Deep Shader as ONNX: any batch and image size, input channels named in
     its metadata."""
-    from dsgen.evaluate import export_onnx
+    from dsgen.assess.evaluate import export_onnx
 
     guard.check_file_out(out, [run])
     export_onnx(run, out)
@@ -727,7 +727,7 @@ def effects():
 
     from dsgen.effects import EFFECTS
     from dsgen.effects.base import params_to_json
-    from dsgen.model import DeepShader, parameter_count
+    from dsgen.learn.model import DeepShader, parameter_count
 
     for spec in EFFECTS.values():
         io = spec.layout
@@ -779,7 +779,7 @@ def write_envmaps(
 
 @ingest_app.command("rgbd")
 @errors
-@config_options("dsgen.ingest", "IngestConfig", exclude=("src", "test"))
+@config_options("dsgen.datasets.ingest", "IngestConfig", exclude=("src", "test"))
 def ingest_rgbd(
     src: Annotated[
         Path, typer.Argument(help="A TUM-style sequence, rgb/ + depth/, or a folder of them.")
@@ -792,7 +792,7 @@ def ingest_rgbd(
 ):
     """RGB-D frames as a Real Shading (rs) data set: Ps, Ns, Ds, mask from the depth, the
     photograph as the reference."""
-    from dsgen.ingest import IngestConfig, ingest
+    from dsgen.datasets.ingest import IngestConfig, ingest
 
     guard.check_folder_out(out, [src])
     meta = ingest(IngestConfig(src=str(src), test=tuple(test or ()), **fields), out)
@@ -812,7 +812,7 @@ def export_rgbd_cmd(
     ] = 1000.0,
 ):
     """Write a rendered data set as RGB-D captures (to mix with captured data, or test ingest)."""
-    from dsgen.ingest import export_rgbd
+    from dsgen.datasets.ingest import export_rgbd
 
     guard.check_folder_out(out, [dataset])
     n = export_rgbd(dataset, out, colour, exposure, depth_scale)

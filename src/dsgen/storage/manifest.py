@@ -6,7 +6,7 @@ import json
 import re
 from pathlib import Path
 
-from dsgen.schema import SPLITS, Buffer
+from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS, Buffer
 from dsgen.storage import jsondata
 from dsgen.storage.shards import DamagedShard, atomic_write, count_samples, read_samples, sha256
 
@@ -120,6 +120,20 @@ def write(
     }
     save(out, manifest)
     return manifest
+
+
+def buffers(meta: dict) -> tuple[list[Buffer], Buffer]:
+    """The stored buffers and the reference a manifest names; one clear error for names that
+    are not in the schema."""
+    unknown = [n for n in meta["attributes"] if n not in ATTRIBUTES]
+    if unknown:
+        raise ValueError(f"dataset.json names unknown attributes {unknown}; run `dsgen verify`")
+    refs = list(meta["reference"])
+    if len(refs) != 1 or refs[0] not in REFERENCES:
+        raise ValueError(
+            f"dataset.json names reference {refs}; expected one of {', '.join(REFERENCES)}"
+        )
+    return [ATTRIBUTES[n] for n in meta["attributes"]], REFERENCES[refs[0]]
 
 
 def read(out: Path, strict: bool = True, any_format: bool = False) -> dict:

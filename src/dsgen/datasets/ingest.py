@@ -443,7 +443,7 @@ def splits_of(cfg: IngestConfig, seqs: list[Path]) -> dict[str, list[Frame]]:
 def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     """Write the data set of `cfg` into `out` (resumable: complete shards are kept, a folder
     holding anything else is refused); its manifest."""
-    from dsgen.datasets import claim, relative, write_marker
+    from dsgen.datasets.jobs import claim, relative, write_marker
 
     cfg = cfg.checked()
     out = Path(out)
@@ -546,7 +546,7 @@ def export_rgbd(
 
 def _export(ds: Path, meta: dict, out: Path, colour: str, exposure: float, depth_scale: float):
     """export_rgbd's writing, into the folder `out`."""
-    from dsgen.datasets import iter_samples
+    from dsgen.datasets.checks import iter_samples
     from dsgen.sample import decode
 
     written = 0

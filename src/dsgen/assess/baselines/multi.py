@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import dof, gtao
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines import dof, gtao
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 from dsgen.effects.multi import MultiParams
 
 

@@ -25,9 +25,9 @@ from torch.utils.data import DataLoader
 from dsgen import threads
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout
-from dsgen.loader import ShardDataset, input_statistics
-from dsgen.losses import dssim, get_loss
-from dsgen.model import INITS, DeepShader, check_shape, parameter_count
+from dsgen.learn.loader import ShardDataset, input_statistics
+from dsgen.learn.losses import dssim, get_loss
+from dsgen.learn.model import INITS, DeepShader, check_shape, parameter_count
 from dsgen.progress import Bar
 from dsgen.stopping import Interrupted, Requests
 from dsgen.storage import jsondata, manifest

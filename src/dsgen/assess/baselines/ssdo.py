@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import common
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.environment import load, lookup
+from dsgen.assess.baselines import common
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.environment import load, lookup
 from dsgen.effects.do import DOParams
 
 

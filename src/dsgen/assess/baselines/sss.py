@@ -31,7 +31,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 from dsgen.effects import burley
 from dsgen.effects.base import make_params
 from dsgen.effects.sss import SPEC as EFFECT

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import common
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines import common
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 from dsgen.effects.ao import WEIGHTINGS, AOParams
 
 

@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 from dsgen.effects import get_effect
-from dsgen.model import parameter_count
+from dsgen.learn.model import parameter_count
+from dsgen.learn.train import BEST, load_model
 from dsgen.storage import manifest
-from dsgen.train import BEST, load_model
 
 PAPER = {
     "ao": (0.805, 9.0),

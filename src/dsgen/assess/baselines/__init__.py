@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
-from dsgen.baselines import dof, fxaa, gtao, hbao, ibl, mb, multi, ssao, ssdo, ssgi, sss, trivial
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines import (
+    dof,
+    fxaa,
+    gtao,
+    hbao,
+    ibl,
+    mb,
+    multi,
+    ssao,
+    ssdo,
+    ssgi,
+    sss,
+    trivial,
+)
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 
 BASELINES: dict[str, BaselineSpec] = {
     spec.name: spec

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.common import fetch, interleaved_noise, pixel_centres
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.common import fetch, interleaved_noise, pixel_centres
 
 FAR = 1e8
 """Depth given to background pixels: behind every surface, with finite arithmetic."""

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from dsgen import threads
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 
 WIDTH, HEIGHT = 768, 512
 """Table 1's frame size."""

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import common
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.ssdo import hidden, screen, tangent_frame
+from dsgen.assess.baselines import common
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.ssdo import hidden, screen, tangent_frame
 from dsgen.effects.gi import GIParams
 
 PLASTIC = 0.7548776662466927

@@ -16,18 +16,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dsgen import threads, timing
-from dsgen.baselines import BASELINES, BaselineSpec, Frame, get_baseline
+from dsgen import threads
+from dsgen.assess import timing
+from dsgen.assess.baselines import BASELINES, BaselineSpec, Frame, get_baseline
+from dsgen.datasets.preview import contact_sheet, save_png
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout, make_params
-from dsgen.loader import ShardDataset, examples
-from dsgen.losses import ssim
-from dsgen.preview import contact_sheet, save_png
+from dsgen.learn.loader import ShardDataset, examples
+from dsgen.learn.losses import ssim
+from dsgen.learn.train import load_model, pick_device
 from dsgen.progress import Bar
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, jsondata, manifest
 from dsgen.storage.shards import atomic_write
-from dsgen.train import load_model, pick_device
 
 BATCH = 4
 """Samples a baseline shades at once."""

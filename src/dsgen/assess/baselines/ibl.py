@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.environment import load, phong_exponents
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.environment import load, phong_exponents
 from dsgen.effects.ibl import IBLParams
 
 

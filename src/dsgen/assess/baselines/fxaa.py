@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.common import fetch, pixel_centres
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.common import fetch, pixel_centres
 
 PRESETS: dict[int, tuple[float, ...]] = {
     10: (1.5, 3.0, 12.0),

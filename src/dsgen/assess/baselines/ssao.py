@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import common
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.gtao import ao_params, dot, normalize
+from dsgen.assess.baselines import common
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.gtao import ao_params, dot, normalize
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines import common
-from dsgen.baselines.base import BaselineSpec, Frame
-from dsgen.baselines.gtao import ao_params, cross, dot, march, normalize
+from dsgen.assess.baselines import common
+from dsgen.assess.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.gtao import ao_params, cross, dot, march, normalize
 
 
 @dataclass(frozen=True)

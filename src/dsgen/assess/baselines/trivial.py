@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
-from dsgen.baselines.base import BaselineSpec, Frame
+from dsgen.assess.baselines.base import BaselineSpec, Frame
 from dsgen.effects import get_effect
 from dsgen.schema import REFERENCES
 
