@@ -54,6 +54,8 @@ def test_the_watch_counts_other_processes_not_this_one(monkeypatch):
     watch = threads.Watch()
     _spin(0.4)
     assert watch.others() < background + 0.5
+    if threads.cores() - background < 0.8:
+        pytest.skip(f"other work uses {background:.1f} of {threads.cores()} cores: no core to add")
     hog = mp.Process(target=_spin, args=(3.0,))
     hog.start()
     try:
