@@ -20,6 +20,7 @@ LAYERS = [
         "dsgen.stopping",
         "dsgen.threads",
         "dsgen.builtin",
+        "dsgen.defaults",
     ),
     ("dsgen.scene", "dsgen.storage"),
     (

@@ -13,6 +13,7 @@ import click
 import typer
 from typer.core import TyperGroup
 
+from dsgen import defaults
 from dsgen.options import config_options, opt
 from dsgen.storage import guard, jsondata
 
@@ -237,13 +238,21 @@ def render(
             metavar="NAME=VALUE",
         ),
     ] = None,
-    ao_radius: Annotated[float | None, opt("AO radius, metres (ao, multi, do; default 1).")] = None,
+    ao_radius: Annotated[
+        float | None, opt(f"AO radius, metres (ao, multi, do; default {defaults.AO_RADIUS:g}).")
+    ] = None,
     ao_weighting: Annotated[
         Literal["cosine", "uniform"] | None, opt("AO weighting (ao, multi).")
     ] = None,
-    gi_radius: Annotated[float | None, opt("GI bounce radius, metres (gi; default 2).")] = None,
+    gi_radius: Annotated[
+        float | None, opt(f"GI bounce radius, metres (gi; default {defaults.GI_RADIUS:g}).")
+    ] = None,
     envmap: Annotated[
-        str | None, opt("Environment map for do and ibl: sky, studio, or an .exr/.hdr path.")
+        str | None,
+        opt(
+            f"Environment map for do (default {defaults.DO_ENVMAP}) and ibl (default "
+            f"{defaults.IBL_ENVMAP}): a built-in name or an .exr/.hdr path."
+        ),
     ] = None,
     variant: Annotated[
         str | None, opt("Mitsuba variant (default: cuda_ad_rgb with a GPU, else llvm_ad_rgb).")

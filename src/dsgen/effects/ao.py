@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dsgen import defaults
 from dsgen.effects.base import EffectOutput, EffectSpec, ViewContext
 
 WEIGHTINGS = ("cosine", "uniform")
@@ -11,9 +12,9 @@ WEIGHTINGS = ("cosine", "uniform")
 
 @dataclass(frozen=True)
 class AOParams:
-    radius: float = 1.0
+    radius: float = defaults.AO_RADIUS
     """Occluders farther than this along a ray do not count, metres (world space)."""
-    weighting: str = "cosine"
+    weighting: str = defaults.AO_WEIGHTING
     """'cosine' (cosine-weighted AO) or 'uniform' (fraction of unblocked directions)."""
 
     def __post_init__(self):

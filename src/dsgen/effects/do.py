@@ -12,15 +12,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dsgen import defaults
 from dsgen.effects.base import EffectOutput, EffectSpec, ViewContext
 from dsgen.scene import envmaps
 
 
 @dataclass(frozen=True)
 class DOParams:
-    radius: float = 1.0
+    radius: float = defaults.AO_RADIUS
     """Occluders farther than this along a ray do not count, metres (world space)."""
-    envmap: str = "sky"
+    envmap: str = defaults.DO_ENVMAP
     """Built-in map name (sky, studio) or a path to an equirectangular .exr / .hdr."""
 
     def __post_init__(self):

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dsgen import defaults
 from dsgen.effects.base import EffectOutput, EffectSpec, ViewContext
 
 
 @dataclass(frozen=True)
 class GIParams:
-    radius: float = 2.0
+    radius: float = defaults.GI_RADIUS
     """Bounce rays longer than this (metres, world space) bring no light."""
 
     def __post_init__(self):

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dsgen import defaults
 from dsgen.effects.base import EffectOutput, EffectSpec, ViewContext
 from dsgen.scene import envmaps
 
 
 @dataclass(frozen=True)
 class IBLParams:
-    envmap: str = "studio"
+    envmap: str = defaults.IBL_ENVMAP
     """Built-in map name (sky, studio) or a path to an equirectangular .exr / .hdr."""
 
     def __post_init__(self):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dsgen import defaults
 from dsgen.effects.ao import AOParams
 from dsgen.effects.base import EffectSpec, Range, ViewContext
 from dsgen.effects.dof import LENS_BUFFERS, DoFParams, render_through_lens
@@ -20,9 +21,9 @@ class MultiParams:
     """B: CoC radius in pixels of a point at infinity, per view from this range."""
     focus: str = "auto"
     """Focus distance F (m): 'auto' (depth of a random visible pixel), a number or a range."""
-    radius: float = 1.0
+    radius: float = defaults.AO_RADIUS
     """AO radius, metres."""
-    weighting: str = "cosine"
+    weighting: str = defaults.AO_WEIGHTING
     """AO weighting: 'cosine' or 'uniform'."""
     ambient: Range = Range(0.25, 0.25)
     """Ambient radiance multiplying Rdiff * AO; fixed by default, since no input carries it."""

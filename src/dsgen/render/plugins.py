@@ -5,7 +5,8 @@ BSDF: dsgen_phong (dsgen's materials).
 
 `mi.render` runs integrators inside a Dr.Jit custom operation, which wraps any error they raise
 in a RuntimeError ("error while performing a custom differentiable operation") and keeps the
-message in `__cause__`; `render` here is mi.render with that message at the top."""
+message in `__cause__`; `render` here checks the scene first, so that a dsgen plugin's refusal
+is its own ValueError, message first."""
 
 import mitsuba as mi
 
@@ -13,12 +14,12 @@ from dsgen.render import bsdf  # noqa: F401
 from dsgen.render.integrators import ao, direct, do, gbuffer, gi, ibl  # noqa: F401
 
 
-def render(scene, *args, **kwargs):
-    """mi.render(scene, ...); a dsgen plugin's refusal (a scene it cannot read) is raised as
-    the plugin's own ValueError, its message first, not wrapped in Dr.Jit's RuntimeError."""
-    try:
-        return mi.render(scene, *args, **kwargs)
-    except RuntimeError as e:
-        if isinstance(e.__cause__, ValueError):
-            raise e.__cause__ from None
-        raise
+def render(scene, **kwargs):
+    """mi.render(scene, **kwargs) (its keyword arguments); a scene a dsgen plugin cannot read is
+    refused before rendering with the plugin's own ValueError, not wrapped in Dr.Jit's
+    RuntimeError."""
+    integrator = kwargs.get("integrator") or scene.integrator()
+    check = getattr(integrator, "check", None)
+    if check is not None:
+        check(scene, kwargs.get("sensor", 0))
+    return mi.render(scene, **kwargs)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from dsgen import defaults
 from dsgen.render.integrators.base import ReferenceIntegrator
 from dsgen.render.shading import Radiance, first_hit
 
@@ -61,8 +62,8 @@ def ao_radiance(scene: mi.Scene, radius: float, cosine: bool) -> Radiance:
 class AOIntegrator(ReferenceIntegrator):
     def __init__(self, props: mi.Properties):
         super().__init__(props)
-        self.radius = float(props.get("radius", 1.0))
-        self.weighting = str(props.get("weighting", "cosine"))
+        self.radius = float(props.get("radius", defaults.AO_RADIUS))
+        self.weighting = str(props.get("weighting", defaults.AO_WEIGHTING))
         if not self.radius > 0:
             raise ValueError(f"dsgen_ao: radius must be > 0, got {self.radius}")
         if self.weighting not in WEIGHTINGS:

@@ -12,6 +12,11 @@ class ReferenceIntegrator(mi.SamplingIntegrator):
     """A SamplingIntegrator whose `sample` is the radiance of the subclass's `kernel(scene) ->
     Radiance`, both stages on each sample's own ray."""
 
+    def check(self, scene: mi.Scene, sensor: mi.Sensor) -> None:
+        """Refuse, with the plugin's ValueError, a scene the kernel cannot read (no point light,
+        a BSDF it cannot map): what `render` would fail on, found before it starts."""
+        self.kernel(scene)
+
     def sample(self, scene, sampler, ray, medium=None, active=True):
         ray = mi.Ray3f(ray)
         value = self.kernel(scene)(ray, primary_hit(scene, ray), sampler)

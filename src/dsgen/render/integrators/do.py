@@ -18,6 +18,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from dsgen import defaults
 from dsgen.render import jit
 from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
@@ -64,8 +65,8 @@ def do_radiance(scene: mi.Scene, env: Environment, radius: float) -> Radiance:
 class DOIntegrator(ReferenceIntegrator):
     def __init__(self, props):
         super().__init__(props)
-        self.radius = positive(props, "radius", 1.0, "dsgen_do")
-        self.envmap = str(props.get("envmap", "sky"))
+        self.radius = positive(props, "radius", defaults.AO_RADIUS, "dsgen_do")
+        self.envmap = str(props.get("envmap", defaults.DO_ENVMAP))
         self.env = Environment.from_name(self.envmap)
 
     def kernel(self, scene):

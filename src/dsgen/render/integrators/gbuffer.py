@@ -46,6 +46,13 @@ class GBufferIntegrator(mi.SamplingIntegrator):
     def aov_names(self):
         return [c for n in self.buffers for c in ATTRIBUTES[n].exr_channels]
 
+    def check(self, scene: mi.Scene, sensor) -> None:
+        """Refuse, with the plugin's ValueError, a scene or sensor `render` could not read."""
+        scene_camera(scene.sensors()[sensor] if isinstance(sensor, int) else sensor)
+        if {"L", "Ldiff"} & set(self.buffers):
+            scene_light(scene)
+        scene_materials(scene)
+
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         if isinstance(sensor, int):
             sensor = scene.sensors()[sensor]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from dsgen import defaults
 from dsgen.render import jit
 from dsgen.render.integrators.base import ReferenceIntegrator, positive
 from dsgen.render.materials import MaterialAt
@@ -49,7 +50,7 @@ def gi_radiance(
 class GIIntegrator(ReferenceIntegrator):
     def __init__(self, props):
         super().__init__(props)
-        self.radius = positive(props, "radius", 2.0, "dsgen_gi")
+        self.radius = positive(props, "radius", defaults.GI_RADIUS, "dsgen_gi")
 
     def kernel(self, scene):
         return gi_radiance(scene, scene_materials(scene), *scene_light(scene), self.radius)

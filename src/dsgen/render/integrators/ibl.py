@@ -17,6 +17,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from dsgen import defaults
 from dsgen.render.environment import Environment
 from dsgen.render.integrators.base import ReferenceIntegrator
 from dsgen.render.materials import MaterialAt
@@ -59,7 +60,7 @@ def ibl_radiance(scene: mi.Scene, material_at: MaterialAt, env: Environment) -> 
 class IBLIntegrator(ReferenceIntegrator):
     def __init__(self, props):
         super().__init__(props)
-        self.envmap = str(props.get("envmap", "studio"))
+        self.envmap = str(props.get("envmap", defaults.IBL_ENVMAP))
         self.env = Environment.from_name(self.envmap)
 
     def kernel(self, scene):
