@@ -398,12 +398,12 @@ def test_a_broken_recipe_in_dsgen_scenes_is_one_line(tmp_path, monkeypatch):
 @pytest.mark.parametrize(
     "module, cls, command, passed",
     [
-        ("dsgen.pipeline.plan", "RenderConfig", "render", {"scenes", "texture_dirs", "params"}),
-        ("dsgen.learn.train", "TrainConfig", "train", {"data", "out"}),
+        ("dsgen.pipeline.config", "RenderConfig", "render", {"scenes", "texture_dirs", "params"}),
+        ("dsgen.learn.config", "TrainConfig", "train", {"data", "out"}),
     ],
 )
 def test_config_options_are_the_dataclass_fields(module, cls, command, passed):
-    """Read from the source, the fields are the imported dataclass's (names, defaults); every
+    """Found by import, the fields are the dataclass's (names, defaults, resolved types); every
     field is an option with its docstring as help, or one the command passes itself."""
     import dataclasses
     import importlib
@@ -412,8 +412,9 @@ def test_config_options_are_the_dataclass_fields(module, cls, command, passed):
 
     from dsgen.options import FACTORY, config_fields
 
-    real = {f.name: f for f in dataclasses.fields(getattr(importlib.import_module(module), cls))}
-    parsed = config_fields(module, cls)
+    config = getattr(importlib.import_module(module), cls)
+    real = {f.name: f for f in dataclasses.fields(config)}
+    parsed = config_fields(config)
     assert [f.name for f in parsed] == list(real)
     for f in parsed:
         want = real[f.name].default
@@ -421,6 +422,7 @@ def test_config_options_are_the_dataclass_fields(module, cls, command, passed):
             made = real[f.name].default_factory is not dataclasses.MISSING
             want = FACTORY if made else inspect_empty()
         assert f.default is want or f.default == want, f.name
+        assert not isinstance(f.type, str), f.name  # resolved, not a string annotation
     cmd = typer.main.get_command(app).commands[command]
     options = {p.name: p for p in cmd.params if p.param_type_name == "option"}
     for f in parsed:

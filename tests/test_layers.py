@@ -148,3 +148,15 @@ def test_only_the_renderer_imports_mitsuba_and_drjit_at_module_level():
             if any(n.split(".")[0] in ("mitsuba", "drjit") for n in names):
                 found.append(module_name(path))
     assert found and all(m.startswith("dsgen.render.") for m in found), sorted(set(found))
+
+
+def test_the_command_line_imports_nothing_heavy():
+    """The configs the CLI is built from are imported, from light modules: `dsgen -h` loads no
+    torch, numpy, trimesh or mitsuba."""
+    import subprocess
+    import sys
+
+    code = "import sys, dsgen.cli; print(' '.join(m for m in HEAVY if m in sys.modules))"
+    heavy = "HEAVY = ('torch', 'numpy', 'trimesh', 'mitsuba', 'drjit'); "
+    out = subprocess.run([sys.executable, "-c", heavy + code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "", out.stdout + out.stderr

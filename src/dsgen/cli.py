@@ -14,7 +14,10 @@ import typer
 from typer.core import TyperGroup
 
 from dsgen import defaults
+from dsgen.datasets.ingest_config import IngestConfig
+from dsgen.learn.config import TrainConfig
 from dsgen.options import config_options, opt
+from dsgen.pipeline.config import RenderConfig
 from dsgen.storage import guard, jsondata
 
 HELP = {"help_option_names": ["-h", "--help"]}
@@ -219,7 +222,7 @@ ALIASES = {
 
 @app.command()
 @errors
-@config_options("dsgen.pipeline.plan", "RenderConfig", exclude=("scenes", "texture_dirs", "params"))
+@config_options(RenderConfig, exclude=("scenes", "texture_dirs", "params"))
 def render(
     fields: dict,
     out: Annotated[Path, opt("Data set folder (created; an existing one is resumed).")],
@@ -486,7 +489,7 @@ def merge_cmd(
 
 @app.command("train")
 @errors
-@config_options("dsgen.learn.train", "TrainConfig", exclude=("data", "out"))
+@config_options(TrainConfig, exclude=("data", "out"))
 def train_cmd(
     dataset: Annotated[Path, typer.Argument(help="A data set folder.")],
     out: Annotated[Path, opt("The run folder (config, checkpoint, logs).")],
@@ -788,7 +791,7 @@ def write_envmaps(
 
 @ingest_app.command("rgbd")
 @errors
-@config_options("dsgen.datasets.ingest", "IngestConfig", exclude=("src", "test"))
+@config_options(IngestConfig, exclude=("src", "test"))
 def ingest_rgbd(
     src: Annotated[
         Path, typer.Argument(help="A TUM-style sequence, rgb/ + depth/, or a folder of them.")

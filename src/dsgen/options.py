@@ -1,17 +1,18 @@
 """Command-line options made from a config dataclass: one option per field, with the field's
 type, default and docstring (its help), so a config field and its option cannot drift apart.
 
-The dataclass is read from its module's source, not imported: `dsgen --help` stays fast while
-the configs live beside torch and the renderer.
+The configs are imported: they live in light modules (pipeline/config.py, learn/config.py,
+datasets/ingest_config.py) that import nothing heavy at module level, so `dsgen --help` stays
+fast.
 """
 
 from __future__ import annotations
 
 import ast
-import builtins
+import dataclasses
 import functools
-import importlib.util
 import inspect
+import textwrap
 import types
 import typing
 from dataclasses import dataclass
@@ -43,50 +44,44 @@ class Field:
     doc: str
 
 
-def config_fields(module: str, cls: str) -> list[Field]:
-    """The fields of dataclass `cls` in `module`, from the source: name, type, literal default
-    and the docstring under it (every field must have one)."""
-    source = Path(importlib.util.find_spec(module).origin).read_text()
-    tree = ast.parse(source)
-    names = {"__builtins__": builtins, "Literal": Literal, **literal_aliases(tree)}
-    body = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls).body
-    fields = []
-    for node, doc in zip(body, [*body[1:], None], strict=True):
-        if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
-            continue
-        name = node.target.id
-        if not (isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)):
-            raise TypeError(f"{module}.{cls}.{name} has no docstring (it is the option's help)")
-        try:
-            default = (
-                inspect.Parameter.empty if node.value is None else ast.literal_eval(node.value)
-            )
-        except ValueError:
+def config_fields(cls: type) -> list[Field]:
+    """The fields of config dataclass `cls`: name, type (resolved by typing), default, and the
+    docstring under it in the class's source (every field must have one: it is the help)."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.name not in docs:
+            raise TypeError(f"{cls.__name__}.{f.name} has no docstring (it is the option's help)")
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
             default = FACTORY
-        kind = eval(ast.unparse(node.annotation), names)  # noqa: S307
-        fields.append(Field(name, kind, default, " ".join(doc.value.value.split())))
-    return fields
+        else:
+            default = inspect.Parameter.empty
+        out.append(Field(f.name, hints[f.name], default, docs[f.name]))
+    return out
 
 
-def literal_aliases(tree: ast.Module) -> dict[str, Any]:
-    """The module's `Name = Literal[...]` aliases (a field's choices), evaluated."""
-    return {
-        n.targets[0].id: eval(ast.unparse(n.value), {"Literal": Literal})  # noqa: S307
-        for n in tree.body
-        if isinstance(n, ast.Assign)
-        and isinstance(n.targets[0], ast.Name)
-        and isinstance(n.value, ast.Subscript)
-        and ast.unparse(n.value.value) == "Literal"
-    }
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's docstring (the string literal under it), from the class's source."""
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for node, doc in zip(body, [*body[1:], None], strict=True):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            if isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant):
+                docs[node.target.id] = " ".join(str(doc.value.value).split())
+    return docs
 
 
-def config_options(module: str, cls: str, exclude: tuple[str, ...] = ()):
-    """Decorator: the command gets a --option per field of `module.cls` (but `exclude`), in field
-    order where its parameter `fields` stands, and is called with them as the dict `fields`."""
-    fields = [f for f in config_fields(module, cls) if f.name not in exclude]
+def config_options(cls: type, exclude: tuple[str, ...] = ()):
+    """Decorator: the command gets a --option per field of config dataclass `cls` (but
+    `exclude`), in field order where its parameter `fields` stands, and is called with them as
+    the dict `fields`."""
+    fields = [f for f in config_fields(cls) if f.name not in exclude]
     made = [f.name for f in fields if f.default is FACTORY]
     if made:
-        raise TypeError(f"{cls} fields {made} have factory defaults: exclude them")
+        raise TypeError(f"{cls.__name__} fields {made} have factory defaults: exclude them")
 
     def decorate(command):
         generated = [
