@@ -1,7 +1,9 @@
 """Training and timing beside other work: AO training steps (samples/s) and the AO network's time
 at 768 x 512, on a quiet machine and beside competing CPU load that this benchmark starts itself
 (busy processes, one per core's worth), at torch's default thread count, at 1 thread, and at the
-count dsgen chooses (`--threads 0`). Writes `results/threads.md` and `results/threads.json`."""
+count dsgen chooses (`--threads 0`); and the same-time walk (network against every AO shader's
+ladder, interleaved rounds, medians) quiet and beside that load: the setting each shader gets.
+Writes `results/threads.md` and `results/threads.json`."""
 
 from __future__ import annotations
 
@@ -36,6 +38,51 @@ print(n, rate, ms)
 """
 
 
+SAME_TIME = """
+import json, sys, tempfile, torch
+from pathlib import Path
+sys.path.insert(0, {bench!r})
+from bench_baselines import frame_of
+from dsgen import backend, threads
+from dsgen.assess import timing
+from dsgen.assess.baselines import for_effect
+from dsgen.learn.model import DeepShader
+from dsgen.pipeline.plan import RenderConfig
+from dsgen.pipeline.run import render_dataset
+torch.set_num_threads(threads.choose(0).threads)
+backend.variant()
+with tempfile.TemporaryDirectory() as tmp:
+    cfg = RenderConfig(effect="ao", scenes=("office",), test_views=1, res=64, test_spp=4,
+                       shard_size=1)
+    render_dataset(cfg, Path(tmp) / "ao", show_progress=False)
+    frame = frame_of(Path(tmp) / "ao", torch.device("cpu"))
+net = timing.network_pass(DeepShader(6, 1, 8, 6, 3), 6, 3, torch.device("cpu"))
+methods = {{m.name: (m, m.params()) for m in for_effect("ao") if m.name != "trivial"}}
+got = timing.same_time(net, methods, frame)
+print(json.dumps({{"threads": torch.get_num_threads(), "network_ms": got["network_ms"],
+    "busy_cores": got["busy_cores"], "chosen": {{n: [m["params"], m["ms"], m["within_budget"]]
+    for n, m in got["methods"].items()}}}}))
+"""
+
+
+def same_time_under(load: int) -> dict:
+    """The same-time walk in a fresh process, `load` busy processes beside it."""
+    hogs = [mp.Process(target=spin, daemon=True) for _ in range(load)]
+    for h in hogs:
+        h.start()
+    time.sleep(0.5 if load else 0)
+    try:
+        code = SAME_TIME.format(bench=str(Path(__file__).parent))
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout
+    finally:
+        for h in hogs:
+            h.terminate()
+            h.join()
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def spin() -> None:
     while True:
         pass
@@ -59,6 +106,8 @@ def run(policy: str, load: int) -> dict:
     return {"threads": int(out[0]), "samples_per_s": float(out[1]), "network_ms": float(out[2])}
 
 
+RUNG_KEYS = ("directions", "steps", "slices", "samples", "blur", "radius_px", "taps")
+"""The settings a ladder rung varies, shown in the same-time table."""
 REPEATS = 3
 """Rounds over every (policy, load); each figure is the median of its rounds."""
 
@@ -99,11 +148,36 @@ def main() -> None:
                 f"({rate / quiet['samples_per_s']:.2f}x) | {ms:.0f} "
                 f"({quiet['network_ms'] / ms:.2f}x) |"
             )
+    walks = {load: same_time_under(load) for load in LOADS}
+    lines += [
+        "",
+        "Same time (AO, mono network at 768 x 512 against each shader's ladder; interleaved",
+        "rounds, medians): the setting each shader gets, quiet and beside the busy processes.",
+        "",
+        "| load | threads | network ms | busy cores seen | "
+        + " | ".join(walks[0]["chosen"])
+        + " |",
+        "|---|---|---|---|" + "---|" * len(walks[0]["chosen"]),
+    ]
+    for load, w in walks.items():
+        cells = [
+            " ".join(f"{k}={v}" for k, v in params.items() if k in RUNG_KEYS)
+            + f" ({ms:.0f} ms)"
+            + ("" if within else " over")
+            for params, ms, within in w["chosen"].values()
+        ]
+        lines.append(
+            f"| {load} busy | {w['threads']} | {w['network_ms']:.0f} | {w['busy_cores']:.1f} | "
+            + " | ".join(cells)
+            + " |"
+        )
     print("\n".join(lines))
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "threads.md").write_text("\n".join(lines) + "\n")
     (RESULTS / "threads.json").write_text(
-        json.dumps({"header": head, "results": results, "rounds": rounds}, indent=1)
+        json.dumps(
+            {"header": head, "results": results, "rounds": rounds, "same_time": walks}, indent=1
+        )
     )
 
 
