@@ -112,10 +112,12 @@ def test_a_toml_config_sets_train_and_render_and_flags_win(data, tmp_path):
         ("stepz = 3\n", ["unknown setting 'stepz'", "known: steps"]),
         ("steps = \n", ["is not valid TOML"]),
         ("lr = true\n", ["lr = True", "expected float or NoneType"]),
+        (None, ["--config", "No such file or directory"]),
     ],
 )
 def test_a_bad_toml_config_is_one_line_and_writes_nothing(data, tmp_path, text, words):
-    (tmp_path / "c.toml").write_text(text)
+    if text is not None:  # None: the file is missing
+        (tmp_path / "c.toml").write_text(text)
     r = cli("train", data, "--out", tmp_path / "r", "--config", tmp_path / "c.toml")
     one_line_error(r, words[0])
     assert all(w in r.output for w in words) and not (tmp_path / "r").exists()
@@ -140,10 +142,28 @@ def test_shade_takes_many_images_in_one_process(data, tmp_path):
     assert names == sorted(p.name.replace(".attrs.exr", ".shaded.exr") for p in inputs)
     key = inputs[0].name.replace(".attrs.exr", "")
     assert (tmp_path / "many" / f"{key}.shaded.exr").read_bytes() == one.read_bytes()
+    (tmp_path / "twin").mkdir()
+    shutil.copy(inputs[0], tmp_path / "twin" / inputs[0].name)
+    twins = cli(
+        "shade", run, inputs[0], tmp_path / "twin" / inputs[0].name, "--out", tmp_path / "t"
+    )
+    one_line_error(twins, f"two inputs would both write '{key}.shaded.exr'")
+    assert not (tmp_path / "t").exists()
     (tmp_path / "many" / "notes.txt").write_text("mine")
     before = snapshot(tmp_path / "many")
     one_line_error(cli("shade", run, *inputs, "--out", tmp_path / "many"), "notes.txt")
     assert snapshot(tmp_path / "many") == before
+
+
+def test_missing_built_in_data_is_one_clear_error(monkeypatch, tmp_path):
+    """Neither in the installed package nor in a checkout: the error names both places."""
+    from dsgen import builtin
+
+    monkeypatch.setattr(builtin, "CHECKOUT", tmp_path)
+    with pytest.raises(
+        ValueError, match="built-in nope/ is missing .* reinstall dsgen-deep-shading"
+    ):
+        builtin.folder("_nope", "nope")
 
 
 def test_a_data_set_and_its_run_moved_together_keep_working(data, tmp_path):
