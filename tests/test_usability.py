@@ -78,6 +78,7 @@ def test_every_device_option_defaults_to_auto():
         (["render", "--effect", "fog", "--out", "X"], ["--effect 'fog'", "'ao'"]),
         (["train", "D", "--outt", "R"], ["No such option: --outt"]),
         (["evaluate", "R"], ["Missing argument"]),
+        (["evaluate", "R", "D", "--threads", "-1"], ["--threads '-1'", "or equal to 0"]),
     ],
 )
 def test_usage_errors_are_one_line_exit_2(tmp_path, args, words):

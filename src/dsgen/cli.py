@@ -26,7 +26,7 @@ Device = Literal["auto", "cpu", "cuda"]
 Executor = Literal["local", "ray"]
 DeviceOption = Annotated[Device, opt("auto: cuda if present, else cpu.")]
 ThreadsOption = Annotated[
-    int, opt("CPU threads (0: one per core that other processes leave free).")
+    int, opt("CPU threads (0: one per core that other processes leave free).", min=0)
 ]
 ViewsOption = Annotated[
     Literal["base", "all"], opt("base (the rendered views) or all (their augmented copies too).")
@@ -552,11 +552,9 @@ def evaluate_cmd(
     """SSIM and DSSIM of a trained Deep Shader on a split, per scene and overall, beside classic
     screen-space shaders (optionally at the network's run time)."""
     from dsgen import threads as cpu
-    from dsgen.assess.evaluate import check_views, eval_name, evaluate, method
+    from dsgen.assess.evaluate import eval_name, evaluate, method
     from dsgen.storage import manifest
 
-    cpu.check(threads)
-    check_views(views)
     meta = manifest.read(dataset)
     names = _expand(baseline or [], meta["effect"])
     values = _method_values(param or [], names)
@@ -582,7 +580,7 @@ def evaluate_cmd(
     typer.echo(f"{choice.threads} CPU threads ({choice.reason})")
     chosen = table["run"]["checkpoint"]
     typer.echo(f"network: {chosen['file']}, step {chosen['step']} ({chosen['rule']})")
-    name = eval_name(dataset, split)
+    name = eval_name(meta, split)
     typer.echo(f"wrote {run}/{name}.json and {run}/{name}.png")
 
 
@@ -626,11 +624,9 @@ def baseline_cmd(
 ):
     """Score a classic screen-space shader on a split: SSIM and DSSIM per scene and overall."""
     from dsgen import threads as cpu
-    from dsgen.assess.evaluate import baseline_output, check_views, method, score_baseline
+    from dsgen.assess.evaluate import baseline_output, method, score_baseline
     from dsgen.storage import manifest
 
-    cpu.check(threads)
-    check_views(views)
     meta = manifest.read(dataset)
     if out is not None:
         guard.check_folder_out(out, [dataset])

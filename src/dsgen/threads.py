@@ -100,14 +100,6 @@ def choose(requested: int = 0) -> Choice:
     return Choice(free, f"other processes use {busy:.1f} of {n} cores")
 
 
-def check(requested: int) -> None:
-    """Refuse a negative --threads."""
-    if requested < 0:
-        raise ValueError(
-            f"--threads must be >= 0 (0: chosen from the machine's load), got {requested}"
-        )
-
-
 @contextmanager
 def using(requested: int) -> Iterator[Choice]:
     """Torch runs at the chosen thread count inside the block, the caller's count restored

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import os
 import sys
 import warnings
 from collections.abc import Iterable, Iterator
@@ -288,21 +287,22 @@ def evaluate(
             for m in methods
         ]
     table, rows = score(ds, split, methods, model, layout, sheet, device, views=views)
-    data = os.path.relpath(Path(cfg.data).resolve(), Path(run).resolve())
+    data = jsondata.relative(cfg.data, run)
     table["run"] = {"steps": cfg.steps, "data": data, "checkpoint": net.chosen}
     if budgets:
         table["same_time"] = budgets
     run = Path(run)
-    name = eval_name(ds, split)
+    name = eval_name(manifest.read(ds), split)
     atomic_write(run / f"{name}.json", jsondata.dumps(table, indent=2))
     if rows:
         save_png(contact_sheet(rows), run / f"{name}.png")
     return table
 
 
-def eval_name(ds: Path, split: str) -> str:
-    """eval-<split>, or eval-holdout for the test split of a held-out set (render --holdout)."""
-    holdout = manifest.read(ds)["config"].get("holdout", False)
+def eval_name(meta: dict, split: str) -> str:
+    """eval-<split>, or eval-holdout for the test split of a held-out set (render --holdout),
+    from the data set's manifest."""
+    holdout = meta["config"].get("holdout", False)
     return "eval-holdout" if holdout and split == "test" else f"eval-{split}"
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from dsgen import augment
-from dsgen.datasets.jobs import claim, relative, write_marker
+from dsgen.datasets.jobs import claim, write_marker
 from dsgen.effects import get_effect
 from dsgen.pipeline import executors
 from dsgen.progress import Bar
@@ -17,6 +17,7 @@ from dsgen.sample import decode as decode_sample
 from dsgen.schema import STDERR
 from dsgen.stopping import Interrupted, Stopped, signal_name
 from dsgen.storage import manifest
+from dsgen.storage.jsondata import relative
 from dsgen.storage.shards import (
     DamagedShard,
     ShardWriter,

@@ -337,7 +337,8 @@ def splits_of(cfg: IngestConfig, seqs: list[Path]) -> dict[str, list[Frame]]:
 def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
     """Write the data set of `cfg` into `out` (resumable: complete shards are kept, a folder
     holding anything else is refused); its manifest."""
-    from dsgen.datasets.jobs import claim, relative, write_marker
+    from dsgen.datasets.jobs import claim, write_marker
+    from dsgen.storage.jsondata import relative
 
     cfg = cfg.checked()
     out = Path(out)

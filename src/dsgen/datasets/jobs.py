@@ -4,7 +4,6 @@ marker file), and paths stored relative to it."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from dsgen.storage.shards import (
@@ -29,12 +28,6 @@ def claim(out: Path, marker: str, command: dict, name: str) -> None:
 
 PATH_KEYS = ("source", "inputs", "src")
 """The keys of a command marker that hold paths, written relative to its folder."""
-
-
-def relative(path: Path | str, folder: Path) -> str:
-    """`path` relative to `folder` (as json files store paths, so that moving both together
-    keeps them right)."""
-    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
 
 
 def _resolved(command: dict, out: Path) -> dict:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from dsgen.datasets.jobs import claim, relative, write_marker
+from dsgen.datasets.jobs import claim, write_marker
 from dsgen.schema import SPLITS
 from dsgen.storage import manifest
+from dsgen.storage.jsondata import relative
 from dsgen.storage.shards import (
     DamagedShard,
     atomic_write,

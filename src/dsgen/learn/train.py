@@ -64,8 +64,7 @@ def saved_config(d: dict, run: Path) -> TrainConfig:
 def stored(cfg: TrainConfig, run: Path) -> dict:
     """A config as config.json and checkpoints store it: the data set's path relative to the
     run folder, so that moving both together keeps it right."""
-    data = os.path.relpath(Path(cfg.data).resolve(), Path(run).resolve())
-    return {**dataclasses.asdict(cfg), "data": Path(data).as_posix()}
+    return {**dataclasses.asdict(cfg), "data": jsondata.relative(cfg.data, run)}
 
 
 def resumed(cfg: TrainConfig, saved: TrainConfig) -> TrainConfig:

@@ -1,11 +1,20 @@
 """JSON that every reader accepts: non-finite numbers written as null, never as NaN or Infinity
-(which Python writes by default and strict parsers refuse)."""
+(which Python writes by default and strict parsers refuse); paths written relative to the folder
+of the json that holds them."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 from typing import Any
+
+
+def relative(path: Path | str, folder: Path | str) -> str:
+    """`path` relative to `folder`, as json files store paths, so that moving both together
+    keeps them right."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
 
 
 def finite(value: Any) -> Any:
