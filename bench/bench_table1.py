@@ -18,7 +18,7 @@ from bench_sampler import RESULTS, machine_header
 
 from dsgen.assess.evaluate import method, score_baseline
 from dsgen.assess.report import PAPER, row
-from dsgen.learn.train import load_model
+from dsgen.learn.runs import load_model
 from dsgen.storage import manifest
 
 PRODUCTION = (

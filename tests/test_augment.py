@@ -217,7 +217,7 @@ def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
     meta = augment_dataset(
         tmp_path / "ibl", transforms=("id", "rot90", "rot180", "rot270"), show_progress=False
     )
-    assert meta["samples"]["train"] == 4 and not meta["augmentation"]["allow_env_flips"]
+    assert meta.samples["train"] == 4 and not meta.augmentation.allow_env_flips
     meta = augment_dataset(
         tmp_path / "ibl",
         tmp_path / "ibl8",
@@ -225,7 +225,7 @@ def test_flips_of_baked_environments_are_refused(recipe, tmp_path, mi):
         allow_env_flips=True,
         show_progress=False,
     )
-    assert meta["augmentation"]["allow_env_flips"] and meta["samples"]["train"] == 8
+    assert meta.augmentation.allow_env_flips and meta.samples["train"] == 8
 
 
 def dataset_with_shards(recipe, out: Path, views: int = 12):
@@ -271,7 +271,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
 
     from dsgen.cli import app
     from dsgen.datasets.checks import verify
-    from dsgen.storage import exr, manifest
+    from dsgen.storage import exr
     from dsgen.storage.shards import ShardWriter
 
     dataset_with_shards(recipe, tmp_path / "ok", views=4)
@@ -303,7 +303,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
     shard.unlink()
     with ShardWriter(shard) as w:
         w.write(key, members)
-    meta_ds = manifest.read(tmp_path / "nan")
+    meta_ds = json.loads((tmp_path / "nan/dataset.json").read_text())
     for e in meta_ds["shards"]:
         if e["path"] == "train/aug-000000.tar":
             e["sha256"] = sha256(shard)
@@ -314,7 +314,7 @@ def test_verify_finds_damage(recipe, tmp_path, mi):
     shutil.copytree(tmp_path / "ok", tmp_path / "gone")
     (tmp_path / "gone/train/aug-000002.tar").unlink()
     shutil.copy(tmp_path / "gone/train/aug-000000.tar", tmp_path / "gone/val/aug-000000.tar")
-    meta_ds = manifest.read(tmp_path / "gone")
+    meta_ds = json.loads((tmp_path / "gone/dataset.json").read_text())
     meta_ds["shards"].append(
         {
             "path": "val/aug-000000.tar",
@@ -367,15 +367,15 @@ def test_merge_of_two_scenes_copies_every_shard_and_verifies(recipe, tmp_path, m
     render_dataset(cfg, tmp_path / "y", show_progress=False)
     meta = merge([tmp_path / "x", tmp_path / "y"], tmp_path / "xy")
     x, y = manifest.read(tmp_path / "x"), manifest.read(tmp_path / "y")
-    assert meta["samples"] == {s: x["samples"][s] + y["samples"][s] for s in x["samples"]}
-    assert meta["scenes"]["train"] == ["aug", "other"] and meta["scenes"]["val"] == ["aug", "other"]
-    assert len(meta["shards"]) == len(x["shards"]) + len(y["shards"])
-    sources = {e["sha256"]: e for m in (x, y) for e in m["shards"]}
-    for entry in meta["shards"]:
-        assert entry["sha256"] in sources
-        assert sha256(tmp_path / "xy" / entry["path"]) == entry["sha256"]
-        assert entry["samples"] == sources[entry["sha256"]]["samples"]
-    keys = [k for e in meta["shards"] for k, _ in read_samples(tmp_path / "xy" / e["path"])]
-    assert len(keys) == len(set(keys)) == sum(meta["samples"].values())
-    assert [m["path"] for m in meta["merged_from"]] == ["../x", "../y"]  # moves with them
+    assert meta.samples == {s: x.samples[s] + y.samples[s] for s in x.samples}
+    assert meta.scenes["train"] == ["aug", "other"] and meta.scenes["val"] == ["aug", "other"]
+    assert len(meta.shards) == len(x.shards) + len(y.shards)
+    sources = {e.sha256: e for m in (x, y) for e in m.shards}
+    for entry in meta.shards:
+        assert entry.sha256 in sources
+        assert sha256(tmp_path / "xy" / entry.path) == entry.sha256
+        assert entry.samples == sources[entry.sha256].samples
+    keys = [k for e in meta.shards for k, _ in read_samples(tmp_path / "xy" / e.path)]
+    assert len(keys) == len(set(keys)) == sum(meta.samples.values())
+    assert [m["path"] for m in meta.merged_from] == ["../x", "../y"]  # moves with them
     assert verify(tmp_path / "xy", show_progress=False) == []

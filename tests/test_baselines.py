@@ -52,7 +52,7 @@ def test_sets(tmp_path_factory, mi) -> dict:
 
 def _frame(ds, n: int | None = None) -> tuple[Frame, list[np.ndarray]]:
     rows = list(ShardDataset(ds, "test", loop=False, shuffle=0).samples())[:n]
-    params = manifest.read(ds)["config"]["params"]
+    params = manifest.read(ds).params
     return Frame.of([(a, m) for _, a, _, m in rows], params), [r for _, _, r, _ in rows]
 
 
@@ -130,7 +130,7 @@ def test_trivial_is_the_input_light_or_the_mean(test_sets):
         ds = test_sets[effect]
         meta = manifest.read(ds)
         table, rows = score(ds, "test", [method("trivial", meta)], sheet=1)
-        image = rows[0][1][f"trivial:{next(iter(meta['reference']))}"]
+        image = rows[0][1][f"trivial:{meta.reference_name}"]
         if effect == "dof":
             np.testing.assert_array_equal(image, rows[0][1]["L"])
         else:

@@ -157,7 +157,7 @@ def test_merge_refuses_inputs_that_differ_in_parameters_or_spp(recipes, tmp_path
 def test_verify_finds_labels_that_lie(folders):
     """An AO set relabelled gi: its layout does not fit gi, and every sample's json says ao."""
     ds, _ = folders
-    meta = manifest.read(ds)
+    meta = json.loads((ds / "dataset.json").read_text())
     meta["effect"] = "gi"
     (ds / "dataset.json").write_text(json.dumps(meta))
     result = cli("verify", ds)
@@ -239,7 +239,7 @@ def test_shade_masks_and_counts_non_finite_input_pixels(folders, tmp_path):
 
     ds, run = folders
     attrs = attrs_file(ds, tmp_path)
-    buffers = [ATTRIBUTES[n] for n in manifest.read(ds)["attributes"]]
+    buffers = [ATTRIBUTES[n] for n in manifest.read(ds).attributes]
     arrays = exr.decode(buffers, attrs.read_bytes())
     arrays["Ns"][4:9, 4:9] = np.nan
     dirty = tmp_path / "dirty.attrs.exr"
@@ -402,7 +402,7 @@ def test_a_damaged_exr_is_one_line_without_the_librarys_text(folders):
     middle = info.offset_data + info.size // 2
     data[middle : middle + 64] = b"\xff" * 64
     shard.write_bytes(bytes(data))
-    meta = manifest.read(ds)
+    meta = json.loads((ds / "dataset.json").read_text())
     meta["shards"][0]["sha256"] = hashlib.sha256(bytes(data)).hexdigest()
     (ds / "dataset.json").write_text(json.dumps(meta))
     result = cli("stats", ds)

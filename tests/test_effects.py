@@ -44,7 +44,7 @@ def test_every_effect_renders_a_shard_with_its_declared_channels(mi, recipe, tmp
     spec = get_effect(name)
     cfg = tiny(recipe, name, attributes=which)
     report = render_dataset(cfg, tmp_path / name, show_progress=False)
-    assert report.manifest["samples"]["train"] == 1
+    assert report.manifest.samples["train"] == 1
     ((key, members),) = list(read_samples(tmp_path / name / "train" / "fx-000000.tar"))
     if which == "inputs":
         names = [*spec.inputs, "mask"]
@@ -60,7 +60,7 @@ def test_every_effect_renders_a_shard_with_its_declared_channels(mi, recipe, tmp
     assert np.all(np.isfinite(ref)) and ref.min() >= 0 and ref.max() > 0
     assert all(np.all(np.isfinite(a)) for a in attrs.values())
     assert meta["effect"] == name and isinstance(meta["effect_view"], dict)
-    assert report.manifest["attributes"] == {n: ATTRIBUTES[n].exr_channels for n in names}
+    assert report.manifest.attributes == {n: tuple(ATTRIBUTES[n].exr_channels) for n in names}
 
 
 def test_every_effect_declares_a_paper_row():
@@ -126,7 +126,7 @@ def test_environment_map_is_recorded_with_its_checksum(recipe, tmp_path, mi):
     cfg = tiny(recipe, "ibl", params={"envmap": "sky"})
     meta = render_dataset(cfg, tmp_path / "i", show_progress=False).manifest
     path = envmaps.resolve("sky").resolve()
-    assert meta["files"]["envmap"] == {
+    assert meta.files["envmap"] == {
         "path": str(path),
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
     }

@@ -145,13 +145,13 @@ def test_best_pt_is_the_lowest_val_dssim_and_evaluate_says_so(run, data):
 def test_evaluate_scores_base_views_unless_asked(run, data, tmp_path):
     aug = tmp_path / "aug"
     assert cli("augment", data, "--out", aug).exit_code == 0
-    base = manifest.read(data)["samples"]["test"]
-    for views, factor in (("base", 1), ("all", manifest.read(aug)["samples"]["test"] // base)):
+    base = manifest.read(data).samples["test"]
+    for views, factor in (("base", 1), ("all", manifest.read(aug).samples["test"] // base)):
         r = cli("baseline", aug, "--method", "trivial", "--views", views, "--threads", "1")
         assert r.exit_code == 0, r.output
         overall = next(ln for ln in r.output.splitlines() if ln.startswith("overall"))
         assert int(overall.split()[1]) == base * factor, r.output
-    assert manifest.read(aug)["samples"]["test"] > base
+    assert manifest.read(aug).samples["test"] > base
     one_line_error(cli("evaluate", run, aug, "--views", "some"), "--views 'some' is not one of")
 
 
@@ -189,8 +189,8 @@ def test_a_holdout_set_has_other_views_and_is_evaluated_apart(recipes, data, run
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     meta = manifest.read(out)
-    assert meta["config"]["holdout"] and set(meta["samples"]) >= {"test"}
-    assert meta["samples"]["test"] == 4 and meta["samples"]["train"] == 0
+    assert meta.config["holdout"] and set(meta.samples) >= {"test"}
+    assert meta.samples["test"] == 4 and meta.samples["train"] == 0
 
     def cameras(ds):
         from dsgen.learn.loader import ShardDataset

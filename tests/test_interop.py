@@ -213,7 +213,7 @@ def test_upgrade_converts_format1_losslessly(tmp_path, effect, mi):
     assert result.exit_code == 0, result.output
     assert "format 1 -> 2" in result.output
     meta = manifest.read(ds)
-    assert meta["format"] == 2 and not (ds / "upgrade.json").exists()
+    assert meta.format == 2 and not (ds / "upgrade.json").exists()
     assert json.loads((ds / "render.json").read_text())["format"] == 2
     assert verify(ds, show_progress=False) == []
     keys = set()
@@ -228,8 +228,8 @@ def test_upgrade_converts_format1_losslessly(tmp_path, effect, mi):
             assert info["source"] == old_meta.get("source", key)
             keys.add(tuple(sorted(info)))
     assert len(keys) == 1
-    assert set(meta["reference"]) == {"AO" if effect == "ao" else "RGB"}
-    assert all("A" not in c.split(".")[-1] for cs in meta["attributes"].values() for c in cs)
+    assert set(meta.reference) == {"AO" if effect == "ao" else "RGB"}
+    assert all("A" not in c.split(".")[-1] for cs in meta.attributes.values() for c in cs)
     again = CliRunner().invoke(app, ["upgrade", str(ds)])
     assert again.exit_code == 0 and "already" in again.output
 
@@ -238,6 +238,7 @@ def test_an_interrupted_upgrade_resumes_to_the_same_bytes(tmp_path, monkeypatch)
     """Stopped after its first shard (the new checksum recorded, the shard renamed), a rerun
     converts the rest and ends with the bytes of an uninterrupted upgrade."""
     from dsgen.datasets import upgrade
+    from dsgen.stopping import Interrupted
 
     whole = copy_format1(tmp_path / "a", "ao")
     upgrade.upgrade(whole, show_progress=False)
@@ -253,7 +254,7 @@ def test_an_interrupted_upgrade_resumes_to_the_same_bytes(tmp_path, monkeypatch)
         return real(key, members, where)
 
     monkeypatch.setattr(upgrade, "convert_sample", stop_after_one_shard)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match="1 of 4 shards converted; rerun to finish"):
         upgrade.upgrade(ds, show_progress=False)
     assert (ds / "upgrade.json").exists() and json.loads((ds / "dataset.json").read_text()).get(
         "format"
@@ -315,7 +316,7 @@ def test_hugging_face_load_dataset_reads_a_data_set_folder_as_written(tmp_path, 
     render_dataset(cfg, tmp_path / "ao", show_progress=False)
     assert list((tmp_path / "ao/timing").rglob("*.json"))
     got = datasets.load_dataset(str(tmp_path / "ao"), cache_dir=str(tmp_path / "hf"))
-    samples = manifest.read(tmp_path / "ao")["samples"]
+    samples = manifest.read(tmp_path / "ao").samples
     assert {k: v.num_rows for k, v in got.items()} == {
         "train": samples["train"], "validation": samples["val"], "test": samples["test"],
     }  # fmt: skip

@@ -80,6 +80,6 @@ def test_the_installed_wheel_renders_from_an_unrelated_folder(dist, tmp_path):
         cwd=work,
     )  # fmt: skip
     meta = manifest.read(work / "ds")
-    assert meta["samples"]["train"] == 1 and meta["scenes"]["train"] == ["primitives"]
+    assert meta.samples["train"] == 1 and meta.scenes["train"] == ["primitives"]
     listed = _run(venv / "bin/dsgen", "scenes", "list", cwd=work).stdout
     assert all(name in listed for name in builtin_recipes())

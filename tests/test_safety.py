@@ -24,7 +24,7 @@ from typer.testing import CliRunner
 from dsgen.cli import app
 from dsgen.sample import decode
 from dsgen.schema import ATTRIBUTES
-from dsgen.storage import exr, manifest
+from dsgen.storage import exr
 from dsgen.storage.shards import (
     ShardWriter,
     is_stale,
@@ -115,7 +115,7 @@ def rewrite_sample(shard: Path, ds: Path, change) -> str:
     with ShardWriter(shard) as w:
         for k, m in [(key, members), *samples[1:]]:
             w.write(k, m)
-    meta_ds = manifest.read(ds)
+    meta_ds = json.loads((ds / "dataset.json").read_text())
     for e in meta_ds["shards"]:
         if ds / e["path"] == shard:
             e["sha256"] = sha256(shard)
@@ -155,7 +155,7 @@ def test_augment_never_overwrites_another_data_set(ds, base, tmp_path):
     other = tmp_path / "other"
     shutil.copytree(base, other)
     before = snapshot(other)
-    one_line_error(cli("augment", ds, "--out", other), "exists and is not empty")
+    one_line_error(cli("augment", ds, "--out", other), "but no augment.json")
     assert snapshot(other) == before
     # A complete augment into a new folder, run again: the same command resumes (nothing to
     # do); the same folder from another source or transforms is refused.
@@ -173,7 +173,7 @@ def test_shard_paths_outside_the_data_set_are_refused(ds, tmp_path):
     outside = tmp_path / "other/train"
     outside.mkdir(parents=True)
     shutil.copy(ds / "train/st-000000.tar", outside / "x.tar")
-    meta = manifest.read(ds)
+    meta = json.loads((ds / "dataset.json").read_text())
     meta["shards"][0]["path"] = "../other/train/x.tar"
     (ds / "dataset.json").write_text(json.dumps(meta))
     for args in (("augment", ds), ("stats", ds), ("train", ds, "--out", tmp_path / "r")):
@@ -266,7 +266,7 @@ def test_only_temporaries_of_writers_that_are_gone_are_removed(tmp_path):
 
 def test_verify_reports_leftover_temporaries_counts_sizes_and_effect(ds):
     owned_tmp(ds / "train/st-000000.tar").write_bytes(b"x")
-    meta = manifest.read(ds)
+    meta = json.loads((ds / "dataset.json").read_text())
     meta["resolution"] = [24, 24]
     meta["shards"][0]["samples"] = 3
     (ds / "dataset.json").write_text(json.dumps(meta))
@@ -347,7 +347,7 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
         for path in checkpoints(run):
             path.write_text("{}")
     elif fault == "manifest key":
-        meta = manifest.read(ds)
+        meta = json.loads((ds / "dataset.json").read_text())
         del meta["shards"]
         (ds / "dataset.json").write_text(json.dumps(meta))
         args = ("stats", ds)
@@ -361,7 +361,7 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
         data = bytearray(shard.read_bytes())
         data[info.offset_data + 20 : info.offset_data + 60] = b"\xff" * 40
         shard.write_bytes(bytes(data))
-        meta = manifest.read(ds)
+        meta = json.loads((ds / "dataset.json").read_text())
         meta["shards"][0]["sha256"] = sha256(shard)  # damage that the checksum cannot see
         (ds / "dataset.json").write_text(json.dumps(meta))
         args = ("stats", ds)
@@ -370,7 +370,7 @@ def test_faults_are_one_line_and_exit_2(fault, message, ds, trained, tmp_path):
         data = bytearray(shard.read_bytes())
         data[100:160] = b"\x01" * 60
         shard.write_bytes(bytes(data))
-        meta = manifest.read(ds)
+        meta = json.loads((ds / "dataset.json").read_text())
         meta["shards"][0]["sha256"] = sha256(shard)
         (ds / "dataset.json").write_text(json.dumps(meta))
         args = ("preview", ds, "--out", tmp_path / "pv")

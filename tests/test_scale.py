@@ -77,7 +77,7 @@ def test_a_ray_cluster_writes_the_sequential_bytes(recipe, sequential, tmp_path,
         report = render_dataset(cfg, tmp_path / "ray", executor="ray", show_progress=False)
     finally:
         ray.shutdown()
-    assert report.views == VIEWS and report.manifest["complete"]
+    assert report.views == VIEWS and report.manifest.complete
     assert shard_bytes(tmp_path / "ray") == shard_bytes(sequential)
 
 
@@ -219,7 +219,7 @@ def test_augment_on_ray_equals_local(recipe, sequential, tmp_path):
         meta = augment_dataset(tmp_path / "ray", show_progress=False, executor="ray")
     finally:
         ray.shutdown()
-    assert meta["samples"]["train"] + meta["samples"]["val"] == 6 * VIEWS
+    assert meta.samples["train"] + meta.samples["val"] == 6 * VIEWS
     assert shards(tmp_path / "ray") == shards(tmp_path / "local")
 
 

@@ -14,7 +14,8 @@ import torch
 from dsgen import augment
 from dsgen.effects import EFFECTS, RENDERED
 from dsgen.learn.loader import ShardDataset, examples
-from dsgen.learn.train import TrainConfig, load_model, train
+from dsgen.learn.runs import load_model
+from dsgen.learn.train import TrainConfig, train
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples
 from tests.helpers import ball, ground, tiny, write_recipe
@@ -86,7 +87,7 @@ def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     y = torch.stack([b[1] for b in batch])
     torch.manual_seed(1)
     from dsgen.effects import EFFECTS
-    from dsgen.learn.train import build
+    from dsgen.learn.runs import build
 
     untrained = build(cfg.resolved(), EFFECTS["ao"].layout)
     with torch.no_grad():

@@ -96,12 +96,12 @@ def test_a_toml_config_sets_train_and_render_and_flags_win(data, tmp_path):
     assert r.exit_code == 0, r.output
     saved = json.loads((tmp_path / "r/config.json").read_text())
     assert (saved["steps"], saved["batch_size"], saved["loss"], saved["crop"]) == (2, 2, "l1", 0)
-    scenes = ",".join(manifest.read(data)["config"]["scenes"])
+    scenes = ",".join(manifest.read(data).config["scenes"])
     (tmp_path / "v.toml").write_text("views = 2\ntest-views = 1\nres = 16\nspp = 4\n")
     r = cli("render", "--effect", "ao", "--scenes", scenes, "--config", tmp_path / "v.toml",
             "--spp", "2", "--val-fraction", "0", "--out", tmp_path / "d")  # fmt: skip
     assert r.exit_code == 0, r.output
-    config = manifest.read(tmp_path / "d")["config"]
+    config = manifest.read(tmp_path / "d").config
     assert (config["views"], config["test_views"], config["res"], config["spp"]) == (2, 1, 16, 2)
 
 
@@ -176,7 +176,7 @@ def test_a_data_set_and_its_run_moved_together_keep_working(data, tmp_path):
     r = cli("train", home / "aug", "--out", home / "run", "--steps", "2", "--crop", "0")
     assert r.exit_code == 0, r.output
     assert json.loads((home / "run/config.json").read_text())["data"] == "../aug"
-    assert manifest.read(home / "aug")["augmentation"]["source"] == "../ao"
+    assert manifest.read(home / "aug").augmentation.source == "../ao"
     moved = tmp_path / "b"
     shutil.move(home, moved)
     r = cli("evaluate", moved / "run", moved / "aug")

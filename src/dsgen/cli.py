@@ -272,8 +272,8 @@ def render(
 ):
     """Render attribute buffers and reference images into tar shards."""
     from dsgen import backend
-    from dsgen.pipeline.plan import RenderConfig, resolve
-    from dsgen.pipeline.run import check_executor, check_out, render_dataset
+    from dsgen.pipeline.plan import RenderConfig, resolve, runner
+    from dsgen.pipeline.run import check_executor, render_dataset
     from dsgen.pipeline.run import finalize as finalize_dataset
 
     if threads < 0:
@@ -305,13 +305,13 @@ def render(
     )
     if finalize:
         meta = finalize_dataset(job, out)
-        missing = meta["missing_shards"]
+        missing = meta.missing_shards
         typer.echo(
-            f"wrote {out}/dataset.json: {meta['samples']}; "
+            f"wrote {out}/dataset.json: {meta.samples}; "
             f"{len(missing)} tasks missing{': ' + ', '.join(missing) if missing else ''}"
         )
         return
-    check_out(out)
+    runner(out, job.cfg).claim()  # before the renderer starts
     backend.variant(variant)
     backend.set_threads(threads)
     report = render_dataset(
@@ -330,9 +330,10 @@ def render(
             "run with --finalize once every slice is done"
         )
         return
-    meta = report.manifest
-    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
-    typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")
+    written = report.manifest
+    assert written is not None  # a whole render, not a slice
+    counts = ", ".join(f"{k} {v}" for k, v in written.samples.items())
+    typer.echo(f"wrote {out}: {counts} samples in {len(written.shards)} shards")
     if report.views:
         typer.echo(
             f"rendered {report.views} views in {report.wall_s:.1f} s "
@@ -393,7 +394,7 @@ def augment_cmd(
         address,
         allow_capture_transforms,
     )
-    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
+    counts = ", ".join(f"{k} {v}" for k, v in meta.samples.items())
     typer.echo(f"augmented {out or dataset}: {counts} samples ({', '.join(transforms)})")
 
 
@@ -449,10 +450,10 @@ def stats_cmd(
         except OSError as e:
             raise ValueError(f"--out '{out}': {e.strerror or e}") from e
     meta = manifest.read(dataset)
-    spp = ", ".join(f"{k} {v}" for k, v in meta["spp"].items())
-    noise = meta.get("noise")
+    spp = ", ".join(f"{k} {v}" for k, v in meta.spp.items())
+    noise = meta.noise
     typer.echo(
-        f"sampler {meta.get('sampler', 'independent')}; spp {spp}; relative noise (RMS standard "
+        f"sampler {meta.sampler}; spp {spp}; relative noise (RMS standard "
         "error / RMS reference, surface pixels): "
         + (", ".join(f"{k} {v:.4f}" for k, v in noise.items()) if noise else "not stored (--noise)")
     )
@@ -483,7 +484,7 @@ def merge_cmd(
 
     guard.check_folder_out(out, datasets)
     meta = merge(datasets, out)
-    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
+    counts = ", ".join(f"{k} {v}" for k, v in meta.samples.items())
     typer.echo(f"merged {len(datasets)} data sets into {out}: {counts} samples")
 
 
@@ -556,7 +557,7 @@ def evaluate_cmd(
     from dsgen.storage import manifest
 
     meta = manifest.read(dataset)
-    names = _expand(baseline or [], meta["effect"])
+    names = _expand(baseline or [], meta.effect)
     values = _method_values(param or [], names)
     methods = [method(n, meta, values[n]) for n in names]
     with cpu.using(threads) as choice:
@@ -804,8 +805,8 @@ def ingest_rgbd(
 
     guard.check_folder_out(out, [src])
     meta = ingest(IngestConfig(src=str(src), test=tuple(test or ()), **fields), out)
-    counts = ", ".join(f"{k} {v}" for k, v in meta["samples"].items())
-    typer.echo(f"wrote {out}: {counts} samples in {len(meta['shards'])} shards")
+    counts = ", ".join(f"{k} {v}" for k, v in meta.samples.items())
+    typer.echo(f"wrote {out}: {counts} samples in {len(meta.shards)} shards")
 
 
 @app.command("export-rgbd")

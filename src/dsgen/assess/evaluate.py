@@ -21,9 +21,10 @@ from dsgen.assess.baselines import BASELINES, BaselineSpec, Frame, get_baseline
 from dsgen.datasets.preview import contact_sheet, save_png
 from dsgen.effects import get_effect
 from dsgen.effects.base import Layout, make_params
+from dsgen.learn.config import pick_device
 from dsgen.learn.loader import ShardDataset, examples
 from dsgen.learn.losses import ssim
-from dsgen.learn.train import load_model, pick_device
+from dsgen.learn.runs import load_model
 from dsgen.progress import Bar
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, jsondata, manifest
@@ -66,11 +67,13 @@ class Method:
         return out.permute(0, 2, 3, 1).float().cpu().numpy()
 
 
-def method(name: str, meta: dict, values: dict | None = None, preset: str | None = None) -> Method:
+def method(
+    name: str, meta: manifest.Manifest, values: dict | None = None, preset: str | None = None
+) -> Method:
     """The baseline `name` for data set `meta`, from its defaults, a named preset and values;
     refuses a method of another effect or one that reads buffers the data set does not store."""
     spec = get_baseline(name)
-    effect = meta["effect"]
+    effect = meta.effect
     if spec.effect not in (effect, "*"):
         raise ValueError(
             f"baseline {name!r} is for effect {spec.effect!r}, this data set is {effect!r}"
@@ -82,7 +85,7 @@ def method(name: str, meta: dict, values: dict | None = None, preset: str | None
             raise ValueError(f"baseline {name!r} has no preset {preset!r}; known: {known}")
         settings.update(spec.presets[preset])
     settings.update(values or {})
-    missing = [n for n in spec.reads if n not in meta["attributes"]]
+    missing = [n for n in spec.reads if n not in meta.attributes]
     if missing:
         raise ValueError(
             f"baseline {name!r} reads {', '.join(missing)}, which '{effect}' data lacks"
@@ -151,8 +154,8 @@ def score(
     check_views(views)
     meta = manifest.read(ds)
     data = ShardDataset(ds, split, loop=False, shuffle=0)
-    effect_params = meta["config"]["params"]
-    ref_buffer = REFERENCES[next(iter(meta["reference"]))]
+    effect_params = meta.config["params"]
+    ref_buffer = REFERENCES[meta.reference_name]
     methods = _with_mean(methods, data, "L" in data.layout.inputs)
     dev = pick_device(device)
     if model is not None:
@@ -228,7 +231,7 @@ def same_time_budgets(
     meta = manifest.read(ds)
     data = ShardDataset(ds, split, loop=False, shuffle=0)
     _, arrays, _, info = next(iter(data.samples()))
-    frame = timing.resize_frame(Frame.of([(arrays, info)], meta["config"]["params"], dev))
+    frame = timing.resize_frame(Frame.of([(arrays, info)], meta.config["params"], dev))
     network = timing.network_pass(model, layout.in_channels, layout.per_frame, dev)
     timed = timing.same_time(
         network, {m.name: (m.spec, m.params) for m in methods if m.name != "trivial"}, frame
@@ -299,10 +302,10 @@ def evaluate(
     return table
 
 
-def eval_name(meta: dict, split: str) -> str:
+def eval_name(meta: manifest.Manifest, split: str) -> str:
     """eval-<split>, or eval-holdout for the test split of a held-out set (render --holdout),
     from the data set's manifest."""
-    holdout = meta["config"].get("holdout", False)
+    holdout = meta.config.get("holdout", False)
     return "eval-holdout" if holdout and split == "test" else f"eval-{split}"
 
 
@@ -310,12 +313,12 @@ def check_data(layout: Layout, ds: Path, run: Path) -> None:
     """Refuse a data set whose effect or stored buffers differ from what the run's network
     reads, naming what is missing."""
     meta = manifest.read(ds)
-    if get_effect(meta["effect"]).layout != layout:
+    if get_effect(meta.effect).layout != layout:
         raise ValueError(
             f"'{run}' holds a network for {', '.join(layout.inputs)} -> {layout.reference}; "
-            f"'{ds}' is a {meta['effect']} data set"
+            f"'{ds}' is a {meta.effect} data set"
         )
-    missing = [n for n in layout.inputs if n not in meta["attributes"]]
+    missing = [n for n in layout.inputs if n not in meta.attributes]
     if missing:
         raise ValueError(f"'{ds}' lacks the network's inputs {', '.join(missing)}")
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from dsgen.effects import get_effect
 from dsgen.learn.model import parameter_count
-from dsgen.learn.train import BEST, load_model
+from dsgen.learn.runs import BEST, load_model
 from dsgen.storage import manifest
 
 PAPER = {
@@ -36,7 +36,7 @@ def row(run: Path, split: str = "test") -> dict:
     chosen = table.get("run", {}).get("checkpoint", {"file": "checkpoint.pt", "rule": "last"})
     net = load_model(run, checkpoint="best" if chosen["file"] == BEST else "last")
     cfg = net.cfg
-    samples = net.data_samples or manifest.read(Path(cfg.data))["samples"]  # older runs
+    samples = net.data_samples or manifest.read(Path(cfg.data)).samples  # older runs
     spec = get_effect(net.effect)
     overall = table["overall"]
     scores = {k[: -len("_ssim")]: v for k, v in overall.items() if k.endswith("_ssim")}

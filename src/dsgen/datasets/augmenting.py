@@ -8,15 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from dsgen import augment
-from dsgen.datasets.jobs import claim, write_marker
 from dsgen.effects import get_effect
 from dsgen.pipeline import executors
-from dsgen.progress import Bar
 from dsgen.sample import Sample, decode_stderr, nonfinite
 from dsgen.sample import decode as decode_sample
 from dsgen.schema import STDERR
-from dsgen.stopping import Interrupted, Stopped, signal_name
 from dsgen.storage import manifest
+from dsgen.storage.jobs import Runner
 from dsgen.storage.jsondata import relative
 from dsgen.storage.shards import (
     DamagedShard,
@@ -24,15 +22,14 @@ from dsgen.storage.shards import (
     atomic_write,
     count_samples,
     read_samples,
-    remove_stale,
 )
 
 AUG_SUFFIX = "-aug"
 
 
-def base_shards(ds: Path, meta: dict) -> list[str]:
-    """Shards of rendered (not augmented) samples, relative to `ds`."""
-    return [s["path"] for s in meta["shards"] if not Path(s["path"]).stem.endswith(AUG_SUFFIX)]
+def base_shards(meta: manifest.Manifest) -> list[str]:
+    """Shards of rendered (not augmented) samples, relative to the data set."""
+    return [s.path for s in meta.shards if not Path(s.path).stem.endswith(AUG_SUFFIX)]
 
 
 def augment_dataset(
@@ -44,7 +41,7 @@ def augment_dataset(
     executor: str = "local",
     address: str | None = None,
     allow_capture_transforms: bool = False,
-) -> dict:
+) -> manifest.Manifest:
     """Write every transform of every base sample; in place (new `-aug` shards) or into `out`,
     shard by shard here or as one Ray task per shard (`executor='ray'`).
 
@@ -57,7 +54,7 @@ def augment_dataset(
     meta = manifest.read(ds)
     for name in transforms:
         augment.matrix(name)
-    spec = get_effect(meta["effect"])
+    spec = get_effect(meta.effect)
     flips = [t for t in transforms if np.linalg.det(augment.matrix(t)) < 0]
     moved = [t for t in transforms if t != "id"]
     if moved and spec.captured and not allow_capture_transforms:
@@ -73,11 +70,9 @@ def augment_dataset(
         )
     in_place = out is None or Path(out).resolve() == ds.resolve()
     out = ds if in_place else Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out}' is a file; expected a folder")
-    done = meta.get("augmentation")
-    if in_place and done and done["transforms"] != list(transforms):
-        raise ValueError(f"'{ds}' is already augmented with {done['transforms']}")
+    done = meta.augmentation
+    if in_place and done and done.transforms != tuple(transforms):
+        raise ValueError(f"'{ds}' is already augmented with {list(done.transforms)}")
     if executor not in executors.EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; known: {', '.join(executors.EXECUTORS)}")
     command = {
@@ -85,14 +80,15 @@ def augment_dataset(
         "transforms": list(transforms),
         "allow_env_flips": allow_env_flips,
     }
+    job = Runner("augment", out, AUGMENT_MARKER, command)
     if not in_place:
-        claim(out, AUGMENT_MARKER, command, "augment")
+        job.claim()
     manifest.check_shards(ds, meta)
     todo = [t for t in transforms if not (in_place and t == "id")]
-    shards = base_shards(ds, meta)
-    counts = {s["path"]: s["samples"] for s in meta["shards"]}
+    shards = base_shards(meta)
+    counts = {s.path: s.samples for s in meta.shards}
     targets = {rel: (rel[:-4] + AUG_SUFFIX + ".tar" if in_place else rel) for rel in shards}
-    listed = {e["path"] for e in meta["shards"]} if in_place else set()
+    listed = {e.path for e in meta.shards} if in_place else set()
     for rel, target in targets.items():  # written by an interrupted run: complete, or damaged?
         if target not in listed and (out / target).exists():
             expected, found = counts[rel] * len(todo), count_samples(out / target)
@@ -101,41 +97,39 @@ def augment_dataset(
                     f"shard '{out / target}' holds {found} samples, expected {expected}; "
                     "delete it and rerun"
                 )
-    jobs = [(rel, out / target) for rel, target in targets.items() if not (out / target).exists()]
+    jobs = [(rel, out / t) for rel, t in targets.items() if not (out / t).exists()]
     if not in_place:
-        write_marker(out, AUGMENT_MARKER, command)
+        job.start()
     total = sum(counts[s] for s in shards) * len(todo)
-    done = total - sum(counts[rel] for rel, _ in jobs) * len(todo)
-    try:
-        with Bar("augment", total, "samples", done, show_progress) as bar:
-            if executor == "ray":
-                calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
-                executors.ray_map(augment_shard, calls, bar.advance, address)
-            else:
-                for rel, target in jobs:
-                    bar.advance(augment_shard(ds / rel, target, todo, meta))
-    except (KeyboardInterrupt, Stopped) as e:
+    finished = total - sum(counts[rel] for rel, _ in jobs) * len(todo)
+
+    def how_far() -> str:
         whole = sum((out / t).exists() for t in targets.values())
-        raise Interrupted(signal_name(e), f"{whole} of {len(targets)} shards written") from None
-    remove_stale(out)  # left by an interrupted run
+        return f"{whole} of {len(targets)} shards written"
+
+    with job.running(total, "samples", finished, show_progress, how_far) as bar:
+        if executor == "ray":
+            calls = [(ds / rel, path, todo, meta) for rel, path in jobs]
+            executors.ray_map(augment_shard, calls, bar.advance, address)
+        else:
+            for rel, path in jobs:
+                bar.advance(augment_shard(ds / rel, path, todo, meta))
     if not in_place and (ds / "render.json").exists():
         atomic_write(out / "render.json", (ds / "render.json").read_bytes())
-    meta["augmentation"] = {
-        "transforms": list(transforms),
-        "allow_env_flips": allow_env_flips,
-        "source": relative(ds, out),
-    }
-    kept = meta["shards"] if in_place else []
+    augmentation = manifest.Augmentation(tuple(transforms), allow_env_flips, relative(ds, out))
+    kept = list(meta.shards) if in_place else []
     new = [t for t in targets.values() if t not in listed]
-    return manifest.rewrite(out, meta, kept, new)
+    return job.finish(lambda: manifest.rewrite(out, meta, kept, new, augmentation=augmentation))
 
 
 AUGMENT_MARKER = "augment.json"
 
 
-def augment_shard(source: Path, target: Path, transforms: list[str], meta: dict) -> int:
+def augment_shard(
+    source: Path, target: Path, transforms: list[str], meta: manifest.Manifest
+) -> int:
     """Write `target`: every transform of every sample of shard `source`; samples written."""
-    attrs, ref = manifest.buffers(meta)
+    attrs, ref = meta.buffers()
     written = 0
     with ShardWriter(Path(target)) as writer:
         for key, members in read_samples(Path(source)):

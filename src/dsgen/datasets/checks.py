@@ -3,6 +3,7 @@ of every sample."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -28,11 +29,11 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
     ds = Path(ds)
     meta = manifest.read(ds, strict=False)
     problems = []
-    if meta["effect"] not in EFFECTS:
-        return [f"dataset.json: unknown effect {meta['effect']!r}; known: {', '.join(EFFECTS)}"]
+    if meta.effect not in EFFECTS:
+        return [f"dataset.json: unknown effect {meta.effect!r}; known: {', '.join(EFFECTS)}"]
     listed, readable = set(), []
-    for entry in meta["shards"]:
-        rel = entry["path"]
+    for entry in meta.shards:
+        rel = entry.path
         if not manifest.is_shard_path(rel):
             problems.append(f"dataset.json: {manifest.bad_path(rel)} (not read)")
             continue
@@ -41,15 +42,15 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
         if not path.exists():
             problems.append(f"{rel}: missing shard")
             continue
-        if sha256(path) != entry["sha256"]:
+        if sha256(path) != entry.sha256:
             problems.append(f"{rel}: sha256 differs from dataset.json (damaged)")
         try:
             count = count_samples(path)
         except DamagedShard as e:
             problems.append(f"{rel}: cannot read shard ({e.__cause__})")
             continue
-        if count != entry["samples"]:
-            problems.append(f"{rel}: {count} samples, dataset.json says {entry['samples']}")
+        if count != entry.samples:
+            problems.append(f"{rel}: {count} samples, dataset.json says {entry.samples}")
         readable.append(entry)
     for split in SPLITS:
         for path in sorted((ds / split).glob("*.tar")):
@@ -58,8 +59,8 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
     for tmp in temporaries(ds):
         state = "stale, its writer is gone" if is_stale(tmp) else "a writer may still run"
         problems.append(f"{tmp.relative_to(ds)}: leftover temporary file ({state})")
-    attrs, ref = manifest.buffers(meta)
-    spec = get_effect(meta["effect"])
+    attrs, ref = meta.buffers()
+    spec = get_effect(meta.effect)
     if spec.reference != ref.name or set(spec.inputs) - {b.name for b in attrs}:
         problems.append(
             f"dataset.json: effect {spec.name!r} reads {', '.join(spec.inputs)} and a "
@@ -67,10 +68,10 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
             f"and a {ref.name} reference"
         )
     expected = sorted(c for b in attrs for c in b.exr_channels)
-    size = tuple(meta["resolution"])[::-1]  # (width, height) -> (H, W); rotations swap them
+    size = meta.resolution[::-1]  # (width, height) -> (H, W); rotations swap them
     splits_of: dict[str, set[str]] = {}
-    with Bar("verify", sum(meta["samples"].values()), "samples", show=show_progress) as bar:
-        for shard, key, members in iter_samples(ds, {**meta, "shards": readable}, problems):
+    with Bar("verify", sum(meta.samples.values()), "samples", show=show_progress) as bar:
+        for shard, key, members in iter_samples(ds, readable, problems):
             split = shard.split("/")[0]
             bar.advance()
             try:
@@ -98,17 +99,16 @@ def verify(ds: Path, show_progress: bool = True) -> list[str]:
     return problems
 
 
-def check_labels(info: dict, meta: dict, split: str) -> list[str]:
+def check_labels(info: dict, meta: manifest.Manifest, split: str) -> list[str]:
     """Where a sample's json and its manifest disagree on what readers act on: the effect,
     reference, spp of its split, sampler and effect parameters (keys either lacks are skipped:
     captured and older data)."""
-    params, spp = (meta.get("config") or {}).get("params"), meta["spp"]
     pairs = {
-        "effect": (info.get("effect"), meta["effect"]),
-        "reference": (info.get("reference"), next(iter(meta["reference"]))),
-        "spp": (info.get("spp"), spp.get(split) if isinstance(spp, dict) else spp),
-        "sampler": (info.get("sampler"), meta.get("sampler")),
-        "effect_params": (info.get("effect_params"), params),
+        "effect": (info.get("effect"), meta.effect),
+        "reference": (info.get("reference"), meta.reference_name),
+        "spp": (info.get("spp"), meta.spp.get(split)),
+        "sampler": (info.get("sampler"), meta.sampler),
+        "effect_params": (info.get("effect_params"), meta.params),
     }
     return [
         f"its json says {name} {mine!r}, dataset.json {theirs!r}"
@@ -117,20 +117,22 @@ def check_labels(info: dict, meta: dict, split: str) -> list[str]:
     ]
 
 
-def iter_samples(ds: Path, meta: dict, problems: list[str] | None = None):
-    """(shard path, key, members) of every sample; with `problems`, unreadable shards are
-    reported there and skipped instead of raising."""
-    for entry in meta["shards"]:
-        path = ds / entry["path"]
+def iter_samples(
+    ds: Path, shards: Iterable[manifest.Shard], problems: list[str] | None = None
+) -> Iterator[tuple[str, str, dict[str, bytes]]]:
+    """(shard path, key, members) of every sample of `shards`; with `problems`, unreadable
+    shards are reported there and skipped instead of raising."""
+    for entry in shards:
+        path = ds / entry.path
         if not path.exists():
             continue
         try:
             for key, members in read_samples(path):
-                yield entry["path"], key, members
+                yield entry.path, key, members
         except Exception as e:  # a damaged tar: report it and go on with the next shard
             if problems is None:
                 raise
-            problems.append(f"{entry['path']}: cannot read shard ({e})")
+            problems.append(f"{entry.path}: cannot read shard ({e})")
 
 
 def check_sample(arrays: dict[str, np.ndarray], reference: np.ndarray, ref_name: str) -> list[str]:

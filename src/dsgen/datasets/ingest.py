@@ -29,17 +29,16 @@ from PIL import Image
 
 from dsgen import __version__
 from dsgen.datasets.ingest_config import IngestConfig, Intrinsics
-from dsgen.progress import Bar
 from dsgen.sample import IDENTITY, Sample, sample_key
 from dsgen.scene.textures import srgb_to_linear
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
+from dsgen.stopping import Interrupted
 from dsgen.storage import manifest
 from dsgen.storage.shards import (
     ShardWriter,
     atomic_write,
     owned_tmp,
     read_samples,
-    remove_stale,
     sha256,
 )
 
@@ -334,10 +333,10 @@ def splits_of(cfg: IngestConfig, seqs: list[Path]) -> dict[str, list[Frame]]:
     return out
 
 
-def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
+def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> manifest.Manifest:
     """Write the data set of `cfg` into `out` (resumable: complete shards are kept, a folder
     holding anything else is refused); its manifest."""
-    from dsgen.datasets.jobs import claim, write_marker
+    from dsgen.storage.jobs import Runner
     from dsgen.storage.jsondata import relative
 
     cfg = cfg.checked()
@@ -350,7 +349,8 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
         raise ValueError(f"'{src}' holds no matching colour and depth frames")
     check_frames(by_split, cfg, intrinsics)
     command = json.loads(json.dumps({**asdict(cfg), "src": relative(src, out)}))  # as stored
-    claim(out, MARKER, command, "ingest")
+    job = Runner("ingest", out, MARKER, command)
+    job.claim()
     tasks = []
     for split, fs in by_split.items():
         for seq in dict.fromkeys(f.sequence for f in fs):
@@ -358,18 +358,25 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
             for start in range(0, len(mine), cfg.shard_size):
                 tasks.append((split, mine[start : start + cfg.shard_size]))
     shards = {f"{split}/{fs[0].sequence}-{fs[0].index:06d}.tar": (split, fs) for split, fs in tasks}
-    write_marker(out, MARKER, command)
+    job.start()
     todo = {rel: v for rel, v in shards.items() if not (out / rel).exists()}
     total = sum(len(fs) for _, fs in shards.values())
     done = total - sum(len(fs) for _, fs in todo.values())
+
+    def how_far() -> str:
+        whole = sum((out / rel).exists() for rel in shards)
+        return f"{whole} of {len(shards)} shards written"
+
     try:
-        with Bar(f"ingest -> {out}", total, "frames", done, show_progress) as bar:
+        with job.running(total, "frames", done, show_progress, how_far, f"ingest -> {out}") as bar:
             for rel, (split, fs) in todo.items():
                 with ShardWriter(out / rel) as writer:
                     for f in fs:
                         s = sample_of(f, split, cfg, intrinsics[f.sequence])
                         writer.write(s.key, s.members(STORED, REFERENCES["RGB"]))
                         bar.advance()
+    except Interrupted:  # stopped: the marker stays, so the same command resumes
+        raise
     except Exception:  # a failure before any shard was whole leaves nothing to resume
         if not any((out / rel).exists() for rel in shards):
             (out / MARKER).unlink(missing_ok=True)  # so the corrected command may start
@@ -379,7 +386,6 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
             with contextlib.suppress(OSError):
                 out.rmdir()
         raise
-    remove_stale(out)
     _, members = next(read_samples(out / next(iter(shards))))  # the size the frames have
     camera = json.loads(members["json"])["camera"]
     w, h = camera["width"], camera["height"]
@@ -395,16 +401,17 @@ def ingest(cfg: IngestConfig, out: Path, show_progress: bool = True) -> dict:
         "ingest": command,
     }
     scenes = {s: sorted({f.sequence for f in fs}) for s, fs in by_split.items() if fs}
-    meta = manifest.write(
-        out,
-        config=config,
-        attributes=STORED,
-        reference=REFERENCES["RGB"],
-        scenes=scenes,
-        shards={rel: len(fs) for rel, (_, fs) in shards.items()},
-        versions={"dsgen": __version__, "mitsuba": "-", "variant": "captured"},
+    return job.finish(
+        lambda: manifest.write(
+            out,
+            config=config,
+            attributes=STORED,
+            reference=REFERENCES["RGB"],
+            scenes=scenes,
+            shards={rel: len(fs) for rel, (_, fs) in shards.items()},
+            versions={"dsgen": __version__, "mitsuba": "-", "variant": "captured"},
+        )
     )
-    return meta
 
 
 def export_rgbd(
@@ -419,11 +426,11 @@ def export_rgbd(
             raise ValueError(f"{name} must be finite and > 0, got {value}")
     meta = manifest.read(ds)
     manifest.check_shards(ds, meta)
-    if colour != "reference" and colour not in meta["attributes"]:
+    if colour != "reference" and colour not in meta.attributes:
         raise ValueError(
             f"'{ds}' stores no {colour!r} (render with --attributes all, or --colour reference)"
         )
-    if "Ds" not in meta["attributes"]:
+    if "Ds" not in meta.attributes:
         raise ValueError(f"'{ds}' stores no Ds (render with --attributes all)")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"--out '{out}' is not empty; expected a new folder")
@@ -439,14 +446,16 @@ def export_rgbd(
     return written
 
 
-def _export(ds: Path, meta: dict, out: Path, colour: str, exposure: float, depth_scale: float):
+def _export(
+    ds: Path, meta: manifest.Manifest, out: Path, colour: str, exposure: float, depth_scale: float
+):
     """export_rgbd's writing, into the folder `out`."""
     from dsgen.datasets.checks import iter_samples
     from dsgen.sample import decode
 
     written = 0
     lists: dict[str, list[str]] = {}
-    for shard, key, members in iter_samples(ds, meta):
+    for shard, key, members in iter_samples(ds, meta.shards):
         arrays, reference, info = decode(members, f"{shard}: sample {key!r}")
         seq = out / info["scene"]
         (seq / "rgb").mkdir(parents=True, exist_ok=True)

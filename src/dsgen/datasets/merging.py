@@ -3,39 +3,39 @@
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 from pathlib import Path
 
-from dsgen.datasets.jobs import claim, write_marker
 from dsgen.schema import SPLITS
 from dsgen.storage import manifest
+from dsgen.storage.jobs import Runner
 from dsgen.storage.jsondata import relative
 from dsgen.storage.shards import (
     DamagedShard,
     atomic_write,
     read_samples,
-    remove_stale,
     sha256,
 )
 
 MERGE_MARKER = "merge.json"
 
 
-def labels(meta: dict) -> dict:
+def labels(meta: manifest.Manifest) -> dict:
     """What a manifest says of all its samples and readers act on: effect, layout, size, spp,
     sampler and effect parameters (a merge refuses inputs that differ in any, rather than
     label samples wrongly: gtao scored radius-3 AO as radius 1)."""
     return {
-        "effect": meta["effect"],
-        "attributes": meta["attributes"],
-        "reference": meta["reference"],
-        "resolution": meta["resolution"],
-        "spp": meta["spp"],
-        "sampler": meta.get("sampler", "independent"),
-        "effect parameters": (meta.get("config") or {}).get("params"),
+        "effect": meta.effect,
+        "attributes": meta.attributes,
+        "reference": meta.reference,
+        "resolution": meta.resolution,
+        "spp": meta.spp,
+        "sampler": meta.sampler,
+        "effect parameters": meta.params,
     }
 
 
-def merge(inputs: list[Path], out: Path) -> dict:
+def merge(inputs: list[Path], out: Path, show_progress: bool = True) -> manifest.Manifest:
     """One data set from several of the same effect and layout: shards copied, keys unique.
     Every input shard is checked against its manifest first; an interrupted merge into `out`
     resumes (its `merge.json`), anything else in `out` is refused."""
@@ -50,41 +50,52 @@ def merge(inputs: list[Path], out: Path) -> dict:
                     "label of each for all its samples"
                 )
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out}' is a file; expected a folder")
-    command = {"inputs": [relative(p, out) for p in inputs]}
-    claim(out, MERGE_MARKER, command, "merge")
+    job = Runner("merge", out, MERGE_MARKER, {"inputs": [relative(p, out) for p in inputs]})
+    job.claim()
     for p, m in zip(inputs, metas, strict=True):
         manifest.check_shards(Path(p), m)
     seen: dict[str, str] = {}
     for p, m in zip(inputs, metas, strict=True):
-        for entry in m["shards"]:
-            with_keys = [k for k, _ in read_samples(Path(p) / entry["path"])]
+        for entry in m.shards:
+            with_keys = [k for k, _ in read_samples(Path(p) / entry.path)]
             for k in with_keys:
                 if k in seen:
                     raise ValueError(f"sample key {k!r} is in both '{seen[k]}' and '{p}'")
                 seen[k] = str(p)
-    write_marker(out, MERGE_MARKER, command)
-    kept = []
-    for i, (p, m) in enumerate(zip(inputs, metas, strict=True)):
-        for entry in m["shards"]:
-            split, name = entry["path"].split("/")
-            rel = f"{split}/{i:02d}-{Path(p).name}-{name}"
-            target = out / rel
-            if not target.exists() or sha256(target) != entry["sha256"]:
-                data = (Path(p) / entry["path"]).read_bytes()
-                if hashlib.sha256(data).hexdigest() != entry["sha256"]:  # changed since checked
-                    raise DamagedShard(f"shard '{Path(p) / entry['path']}' changed while merging")
-                target.parent.mkdir(parents=True, exist_ok=True)
-                atomic_write(target, data)
-            kept.append({**entry, "path": rel})
-    remove_stale(out)
-    merged = dict(first)
-    merged["scenes"] = {
-        split: sorted({s for m in metas for s in m["scenes"].get(split, [])}) for split in SPLITS
+    job.start()
+    kept: list[manifest.Shard] = []
+    total = sum(e.samples for m in metas for e in m.shards)
+
+    def how_far() -> str:
+        return f"{len(kept)} of {sum(len(m.shards) for m in metas)} shards copied"
+
+    with job.running(total, "samples", 0, show_progress, how_far) as bar:
+        for i, (p, m) in enumerate(zip(inputs, metas, strict=True)):
+            for entry in m.shards:
+                kept.append(copy_shard(Path(p), entry, out, f"{i:02d}-{Path(p).name}"))
+                bar.advance(entry.samples)
+    scenes = {
+        split: sorted({s for m in metas for s in m.scenes.get(split, [])}) for split in SPLITS
     }
-    merged["merged_from"] = [
-        {"path": relative(p, out), "config": m.get("config"), "seed": m.get("seed")}
+    merged_from = tuple(
+        {"path": relative(p, out), "config": m.config or None, "seed": m.seed}
         for p, m in zip(inputs, metas, strict=True)
-    ]
-    return manifest.rewrite(out, merged, kept, [])
+    )
+    return job.finish(
+        lambda: manifest.rewrite(out, first, kept, [], scenes=scenes, merged_from=merged_from)
+    )
+
+
+def copy_shard(ds: Path, entry: manifest.Shard, out: Path, prefix: str) -> manifest.Shard:
+    """Copy shard `entry` of `ds` into `out` as `<split>/<prefix>-<name>` (kept when a resumed
+    merge copied it whole already), checked against its sha256 as it is read."""
+    split, name = entry.path.split("/")
+    rel = f"{split}/{prefix}-{name}"
+    target = out / rel
+    if not target.exists() or sha256(target) != entry.sha256:
+        data = (ds / entry.path).read_bytes()
+        if hashlib.sha256(data).hexdigest() != entry.sha256:  # changed since checked
+            raise DamagedShard(f"shard '{ds / entry.path}' changed while merging")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(target, data)
+    return replace(entry, path=rel)

@@ -114,7 +114,7 @@ def preview(dataset: Path, n: int = 8, out: Path | None = None) -> list[Path]:
     written = []
     for split in SPLITS:
         rows = []
-        for shard in (s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")):
+        for shard in meta.split_shards(split):
             for key, members in read_samples(dataset / shard):
                 attrs, ref, info = samples.decode(members, f"{shard}: sample {key!r}")
                 rows.append(

@@ -55,11 +55,11 @@ def stats(ds: Path, pixels: int = 4096, show_progress: bool = True) -> dict:
     ds = Path(ds)
     meta = manifest.read(ds)
     manifest.check_shards(ds, meta)
-    attrs, ref = manifest.buffers(meta)
+    attrs, ref = meta.buffers()
     rng = np.random.default_rng(0)
     acc: dict[str, dict[str, ChannelStats]] = {}
-    with Bar("stats", sum(meta["samples"].values()), "samples", show=show_progress) as bar:
-        for shard, key, members in iter_samples(ds, meta):
+    with Bar("stats", sum(meta.samples.values()), "samples", show=show_progress) as bar:
+        for shard, key, members in iter_samples(ds, meta.shards):
             bar.advance()
             arrays, reference, info = decode_sample(members, f"{shard}: sample {key!r}")
             split = acc.setdefault(shard.split("/")[0], {})

@@ -10,19 +10,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import replace
 from pathlib import Path
 
-from dsgen.progress import Bar
 from dsgen.sample import IDENTITY, Sample
 from dsgen.scene.recipe import provenance
 from dsgen.schema import ATTRIBUTES, REFERENCES, Buffer
 from dsgen.storage import exr, manifest
+from dsgen.storage.jobs import Runner
 from dsgen.storage.shards import (
     DamagedShard,
     ShardWriter,
     atomic_write,
     read_samples,
-    remove_stale,
     sha256,
 )
 
@@ -65,7 +65,7 @@ def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
     missing dataset card (README.md, from before cards) is written."""
     ds = Path(ds)
     meta = manifest.read(ds, any_format=True)
-    found = meta.get("format", 1)
+    found = meta.format
     marker = ds / MARKER
     if found == manifest.FORMAT:
         marker.unlink(missing_ok=True)  # an upgrade stopped after its last write
@@ -76,24 +76,30 @@ def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
         manifest.check_format(found, ds)
     done: dict[str, str] = json.loads(marker.read_text()) if marker.exists() else {}
     todo = []
-    for entry in meta["shards"]:  # every shard checked before anything is written
-        path = ds / entry["path"]
+    for entry in meta.shards:  # every shard checked before anything is written
+        path = ds / entry.path
         if not path.is_file():
             raise DamagedShard(f"shard '{path}' in dataset.json is missing; nothing upgraded")
         digest = sha256(path)
-        if digest == done.get(entry["path"]):
+        if digest == done.get(entry.path):
             continue
-        if digest != entry["sha256"]:
+        if digest != entry.sha256:
             raise DamagedShard(
                 f"shard '{path}' differs from dataset.json (sha256): damaged; nothing upgraded "
                 "(run `dsgen verify` with the dsgen that wrote it)"
             )
         todo.append(entry)
-    with Bar("upgrade", sum(e["samples"] for e in todo), "samples", show=show_progress) as bar:
-        for entry in todo:
-            path = ds / entry["path"]
+    job = Runner("upgrade", ds, MARKER, {})  # in place: its marker records the shards done
 
-            def record(tmp: Path, rel: str = entry["path"]) -> None:
+    def how_far() -> str:
+        return f"{len(done)} of {len(meta.shards)} shards converted; rerun to finish"
+
+    total = sum(e.samples for e in todo)
+    with job.running(total, "samples", 0, show_progress, how_far) as bar:
+        for entry in todo:
+            path = ds / entry.path
+
+            def record(tmp: Path, rel: str = entry.path) -> None:
                 done[rel] = sha256(tmp)
                 atomic_write(marker, json.dumps(done, indent=1))
 
@@ -102,18 +108,17 @@ def upgrade(ds: Path, show_progress: bool = True) -> tuple[int, int]:
                     writer.write(key, convert_sample(key, members, str(path)))
                     bar.advance()
     names = {**ATTRIBUTES, **REFERENCES}
-    upgraded = {
-        **meta,
-        "format": manifest.FORMAT,
-        "attributes": {n: names[n].exr_channels for n in meta["attributes"]},
-        "reference": {n: names[n].exr_channels for n in meta["reference"]},
-        "shards": [{**e, "sha256": done[e["path"]]} for e in meta["shards"]],
-    }
+    upgraded = replace(
+        meta,
+        format=manifest.FORMAT,
+        attributes={n: tuple(names[n].exr_channels) for n in meta.attributes},
+        reference={n: tuple(names[n].exr_channels) for n in meta.reference},
+        shards=tuple(replace(e, sha256=done[e.path]) for e in meta.shards),
+    )
     render = ds / "render.json"
     if render.is_file():
         config = json.loads(render.read_text())
         atomic_write(render, json.dumps({"format": manifest.FORMAT, **config}, indent=2))
-    remove_stale(ds)
-    manifest.save(ds, upgraded)
+    job.finish(lambda: manifest.save(ds, upgraded))
     marker.unlink()
     return found, len(todo)

@@ -90,7 +90,7 @@ class TrainConfig:
     """Autocast of the forward pass: auto (fp16 with loss scaling on CUDA, bf16 on CPUs with
     AVX-512 BF16 / AMX, else fp32), fp32, bf16 (those CPUs, and GPUs) or fp16 (CUDA only)."""
 
-    def resolved(self, meta: dict | None = None) -> TrainConfig:
+    def resolved(self, meta: manifest.Manifest | None = None) -> TrainConfig:
         """This config with the effect's defaults filled in and every value checked against
         the data set (`meta`: its manifest, read here when not given)."""
         from dsgen.effects import get_effect  # here: the command line imports this module
@@ -98,7 +98,7 @@ class TrainConfig:
         from dsgen.learn.model import check_shape
 
         meta = meta or manifest.read(Path(self.data))
-        spec = get_effect(meta["effect"])
+        spec = get_effect(meta.effect)
         if self.steps < 1 or self.batch_size < 1:
             raise ValueError(
                 f"--steps and --batch-size must be >= 1, got {self.steps}, {self.batch_size}"
@@ -128,7 +128,7 @@ class TrainConfig:
             )
         if self.augment not in ("auto", "none", "online"):
             raise ValueError(f"--augment must be auto, none or online, got {self.augment!r}")
-        baked = meta.get("augmentation")
+        baked = meta.augmentation
         if spec.captured and self.augment == "online":
             raise ValueError(
                 f"--augment online: '{self.data}' is captured ({spec.name}), its light fixed in "
@@ -137,7 +137,7 @@ class TrainConfig:
         if baked and self.augment == "online":
             raise ValueError(
                 f"--augment online: '{self.data}' is augmented already "
-                f"({', '.join(baked['transforms'])}); use --augment none"
+                f"({', '.join(baked.transforms)}); use --augment none"
             )
         if self.lr is not None and not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"--lr must be a finite number > 0, got {self.lr}")
@@ -159,7 +159,7 @@ class TrainConfig:
             levels=spec.levels if self.levels is None else self.levels,
             kernel=spec.kernel if self.kernel is None else self.kernel,
         )
-        size = min(meta["resolution"])  # images are padded to a multiple of 2^(levels - 1)
+        size = min(meta.resolution)  # images are padded to a multiple of 2^(levels - 1)
         if 2 ** (shape.levels - 1) > 4 * size:
             raise ValueError(
                 f"--levels {shape.levels}: the images ({size} px) would be padded to "

@@ -47,7 +47,7 @@ def examples(layout: Layout, arrays: dict[str, np.ndarray], ref: np.ndarray):
 
 
 def input_statistics(
-    ds: Path, samples: int = 64, meta: dict | None = None
+    ds: Path, samples: int = 64, meta: manifest.Manifest | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per network input channel (C_in,), the mean and standard deviation over surface pixels of
     the first `samples` train samples (in shard order): the conditioning `train` stores in the
@@ -120,15 +120,15 @@ class ShardDataset(IterableDataset):
         shuffle: int = 32,
         crop: int = 0,
         cache_mb: int = 0,
-        meta: dict | None = None,
+        meta: manifest.Manifest | None = None,
     ):
         self.ds = Path(ds)
         if split not in SPLITS:
             raise ValueError(f"--split must be train, val or test, got {split!r}")
         meta = meta or manifest.read(self.ds)  # the caller's copy, when it has one
-        self.spec = get_effect(meta["effect"])
+        self.spec = get_effect(meta.effect)
         self.layout = self.spec.layout
-        self.shards = [s["path"] for s in meta["shards"] if s["path"].startswith(split + "/")]
+        self.shards = meta.split_shards(split)
         if not self.shards:
             raise ValueError(f"'{ds}' has no {split} samples")
         manifest.check_shards(self.ds, meta, (split,))

@@ -7,9 +7,7 @@ and logs, resuming from the last checkpoint when asked.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 import math
 import os
@@ -23,48 +21,32 @@ from torch.utils.data import DataLoader
 
 from dsgen import threads
 from dsgen.effects import get_effect
-from dsgen.effects.base import Layout
 from dsgen.learn.config import (
     CONTINUATION,
-    LEGACY,
-    RENAMED,
     TrainConfig,
     pick_device,
 )
 from dsgen.learn.loader import ShardDataset, input_statistics
 from dsgen.learn.losses import dssim, get_loss
 from dsgen.learn.model import DeepShader, parameter_count
+from dsgen.learn.runs import (
+    BEST,
+    CONFIG,
+    LAST,
+    Log,
+    build,
+    check_effect,
+    load_checkpoint,
+    load_weights,
+    run_info,
+    save_checkpoint,
+    saved_config,
+    stored,
+)
 from dsgen.progress import Bar
 from dsgen.stopping import Interrupted, Requests
-from dsgen.storage import jsondata, manifest
+from dsgen.storage import manifest
 from dsgen.storage.shards import atomic_write
-
-RUN_KEYS = ("effect", "layout", "data_samples")
-"""What config.json and the checkpoint hold beside the TrainConfig fields, so that a run folder
-works without its data set: the network's effect and layout, the training data's sample counts."""
-
-
-def run_info(meta: dict) -> dict:
-    """The RUN_KEYS of a run trained on the data set of manifest `meta`."""
-    return {
-        "effect": meta["effect"],
-        "layout": get_effect(meta["effect"]).layout.to_json(),
-        "data_samples": meta["samples"],
-    }
-
-
-def saved_config(d: dict, run: Path) -> TrainConfig:
-    """A run's config.json (or a checkpoint's config) as a TrainConfig, settings it predates
-    at their old meaning, its data set's path (stored relative to the run) as seen from here."""
-    d = {RENAMED.get(k, k): v for k, v in d.items() if k not in RUN_KEYS}
-    cfg = TrainConfig(**{**LEGACY, **d})
-    return dataclasses.replace(cfg, data=os.path.normpath(Path(run) / cfg.data))
-
-
-def stored(cfg: TrainConfig, run: Path) -> dict:
-    """A config as config.json and checkpoints store it: the data set's path relative to the
-    run folder, so that moving both together keeps it right."""
-    return {**dataclasses.asdict(cfg), "data": jsondata.relative(cfg.data, run)}
 
 
 def resumed(cfg: TrainConfig, saved: TrainConfig) -> TrainConfig:
@@ -105,13 +87,6 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
-def build(cfg: TrainConfig, layout: Layout) -> DeepShader:
-    """The network of a resolved config for `layout`."""
-    return DeepShader(
-        layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
-    )
-
-
 def _optimiser(cfg: TrainConfig, params):
     if cfg.optimiser == "adadelta":
         return torch.optim.Adadelta(params, lr=cfg.lr, rho=0.9)
@@ -128,225 +103,6 @@ def _batches(ds: ShardDataset, cfg: TrainConfig):
         persistent_workers=cfg.loader_workers > 0,
     )
     return iter(loader)
-
-
-TB_SCALARS = ("loss", "dssim", "samples_per_s", "lr")
-"""Metrics rows' keys that TensorBoard plots, per split."""
-
-
-class Log:
-    """Metrics as JSON lines and CSV; with tensorboard installed
-    (`dsgen-deep-shading[tensorboard]`) also TensorBoard scalars (train loss, samples/s and
-    learning rate, val loss and DSSIM) and images (network beside reference on val samples).
-    Opened at step `step`, rows of later steps
-    (logged after the checkpoint that a resume starts from) are dropped, so a resumed run's log
-    equals an uninterrupted one's."""
-
-    def __init__(self, run: Path, step: int = 0):
-        self.csv_path = run / "metrics.csv"
-        for path in (run / "metrics.jsonl", self.csv_path):
-            if path.exists():
-                _truncate_rows(path, step)
-        self.jsonl = open(run / "metrics.jsonl", "a")
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-        except ImportError:  # tensorboard is optional
-            SummaryWriter = None
-        self.tb = (
-            SummaryWriter(str(run / "tensorboard"), purge_step=step or None)
-            if SummaryWriter
-            else None
-        )
-
-    def write(self, row: dict) -> None:
-        self.jsonl.write(jsondata.dumps(row) + "\n")
-        self.jsonl.flush()
-        new = not self.csv_path.exists()
-        with open(self.csv_path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=["step", "split", "loss", "dssim", "samples_per_s"])
-            if new:
-                w.writeheader()
-            w.writerow({k: row.get(k, "") for k in w.fieldnames})
-        if self.tb:
-            for key in TB_SCALARS:
-                if key in row:
-                    self.tb.add_scalar(f"{row['split']}/{key}", row[key], row["step"])
-
-    def images(self, step: int, pred: torch.Tensor, target: torch.Tensor) -> None:
-        """(B, C, H, W) network outputs beside their references, tone-mapped x / (1 + x) for
-        radiance (AO is in [0, 1] already), as TensorBoard images."""
-        if self.tb:
-            both = torch.cat([pred, target], -1).float().clamp(min=0)
-            both = both if both.max() <= 1 else both / (1 + both)
-            self.tb.add_images("val/network | reference", both.clamp(0, 1), step)
-
-    def close(self) -> None:
-        self.jsonl.close()
-        if self.tb:
-            self.tb.close()
-
-
-def _row_step(line: str, csv_row: bool) -> int | None:
-    """The step of a metrics row; None for a header or a line cut by a kill."""
-    if csv_row:
-        first = line.split(",")[0]
-        return int(first) if first.isdigit() else None
-    try:
-        return int(json.loads(line)["step"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-        return None
-
-
-def _truncate_rows(path: Path, step: int) -> None:
-    """Keep the header and the rows of steps <= `step` of a metrics file (json lines or csv)."""
-    lines = path.read_text().splitlines(keepends=True)
-    csv_rows = path.suffix == ".csv"
-    keep = lines[:1] if csv_rows else []
-    for ln in lines[len(keep) :]:
-        s = _row_step(ln, csv_rows)
-        if s is not None and s <= step:
-            keep.append(ln)
-    if keep != lines:
-        atomic_write(path, "".join(keep))
-
-
-def save_checkpoint(
-    run: Path,
-    model,
-    optimiser,
-    step: int,
-    cfg: TrainConfig,
-    train_s: float,
-    info: dict,
-    name: str = "checkpoint.pt",
-) -> None:
-    """The run's state after `step` steps and `train_s` seconds of training (over resumes) with
-    `info` (`run_info`; for best.pt also its val scores), renamed into place complete as `name`;
-    weights that are not finite are never saved."""
-    weights = model.state_dict()
-    bad = [n for n, p in weights.items() if not torch.isfinite(p).all()]
-    if bad:
-        raise ValueError(f"step {step}: weights {', '.join(bad)} are not finite; not saved")
-    state = {
-        "model": weights,
-        "optimiser": optimiser.state_dict(),
-        "step": step,
-        "train_s": train_s,
-        "config": stored(cfg, run),
-        **info,
-    }
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    atomic_write(run / name, buffer.getvalue())
-
-
-BEST = "best.pt"
-"""The checkpoint of the lowest val DSSIM so far: what evaluate, shade and export use."""
-RULE = "lowest val DSSIM"
-"""How best.pt is chosen, as reports say it."""
-
-
-def load_checkpoint(
-    run: Path, device: str | torch.device = "cpu", name: str = "checkpoint.pt"
-) -> dict:
-    """A run's checkpoint (`name`: checkpoint.pt, the last, or best.pt); one clear error if it
-    is missing, cut or not a dsgen checkpoint."""
-    path = Path(run) / name
-    if not (Path(run) / "checkpoint.pt").is_file():
-        raise ValueError(f"'{run}' is not a training run (no checkpoint.pt)")
-    if not path.is_file():
-        raise ValueError(f"'{run}' has no {name} (a run without a val split has none)")
-    try:
-        state = torch.load(path, map_location=device, weights_only=True)
-    except Exception as e:  # torch raises many kinds for cut, empty or foreign files
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ValueError(f"'{path}' is damaged or not a checkpoint ({first})") from e
-    if not isinstance(state, dict) or {"model", "optimiser", "step", "config"} - state.keys():
-        raise ValueError(f"'{path}' is not a dsgen checkpoint (needs model, step and config)")
-    bad = sum(
-        int((~torch.isfinite(t)).sum())
-        for t in state["model"].values()
-        if torch.is_tensor(t) and t.is_floating_point()
-    )
-    if bad:
-        raise ValueError(
-            f"'{path}' holds {bad} non-finite weights (NaN or Inf); expected a trained network "
-            "(train again, or resume from a checkpoint before it diverged)"
-        )
-    return state
-
-
-@dataclass
-class Trained:
-    """A run folder's network, ready to shade: what it reads and writes, how it was trained."""
-
-    model: DeepShader
-    layout: Layout
-    cfg: TrainConfig
-    effect: str
-    step: int
-    train_s: float | None
-    data_samples: dict | None
-    """Samples per split of the training data (None for runs from before it was recorded)."""
-    chosen: dict
-    """Which checkpoint this is and why: file, step, rule (and its val DSSIM for best.pt)."""
-
-
-CHECKPOINTS = ("best", "last")
-
-
-def load_model(run: Path, device: str = "cpu", checkpoint: str = "best") -> Trained:
-    """A trained network from its run folder alone (runs from before the checkpoint held the
-    effect and layout: with their data set's help): `checkpoint` best (best.pt, chosen on val;
-    the last one for a run without validations) or last (checkpoint.pt)."""
-    if checkpoint not in CHECKPOINTS:
-        raise ValueError(f"--checkpoint must be best or last, got {checkpoint!r}")
-    name = BEST if checkpoint == "best" and (Path(run) / BEST).is_file() else "checkpoint.pt"
-    state = load_checkpoint(run, device, name)
-    cfg = saved_config(state["config"], run)
-    effect = state.get("effect") or old_run_effect(run, cfg)
-    layout = Layout.from_json(state["layout"]) if "layout" in state else get_effect(effect).layout
-    model = build(cfg, layout)
-    _load_weights(model, state["model"])
-    rule = RULE if name == BEST else ("last step" if checkpoint == "last" else "last step (no val)")
-    chosen = {"file": name, "step": state["step"], "rule": rule}
-    if "val" in state:
-        chosen["val_dssim"] = state["val"]["dssim"]
-    return Trained(
-        model.eval(),
-        layout,
-        cfg,
-        effect,
-        state["step"],
-        state.get("train_s"),
-        state.get("data_samples"),
-        chosen,
-    )
-
-
-def old_run_effect(run: Path, cfg: TrainConfig) -> str:
-    """The effect of a run whose checkpoint predates recording it: its data set's."""
-    try:
-        return manifest.read(Path(cfg.data))["effect"]
-    except ValueError as e:
-        raise ValueError(
-            f"'{run}' is from before runs named their effect, and its data set is unreadable "
-            f"({e}); retrain or keep it beside its data"
-        ) from None
-
-
-def check_effect(state: dict, effect: str, where: Path) -> None:
-    """Refuse a checkpoint of another effect than `effect` (checkpoints before this check
-    carry no effect and pass)."""
-    if state.get("effect", effect) != effect:
-        raise ValueError(f"'{where}' holds a {state['effect']} network; the data set is {effect}")
-
-
-def _load_weights(model: DeepShader, weights: dict) -> None:
-    """Load a state dict; checkpoints from before input conditioning get the identity."""
-    missing, unexpected = model.load_state_dict(weights, strict=False)
-    if unexpected or set(missing) - {"in_shift", "in_scale"}:
-        raise ValueError(f"checkpoint does not fit the network: {missing or unexpected}")
 
 
 def validate(model, ds: ShardDataset, cfg: TrainConfig, loss_fn, device) -> dict:
@@ -377,7 +133,6 @@ def val_images(model, ds: ShardDataset, device, n: int = 4) -> tuple[torch.Tenso
 
 def distributed(device: torch.device) -> tuple[int, int]:
     """(rank, world size); under torchrun, joins the process group (gloo on CPU, nccl on GPU)."""
-    import os
 
     world = int(os.environ.get("WORLD_SIZE", 1))
     if world > 1 and not torch.distributed.is_initialized():
@@ -385,13 +140,13 @@ def distributed(device: torch.device) -> tuple[int, int]:
     return (torch.distributed.get_rank(), world) if world > 1 else (0, 1)
 
 
-def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, dict]:
+def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, manifest.Manifest]:
     """The resolved config of a run (its saved recipe when resuming) and the data set's
     manifest, read once; every check before anything is written."""
     run = Path(cfg.out)
     if run.exists() and not run.is_dir():
         raise ValueError(f"--out '{run}' is a file; expected a folder")
-    saved = run / "config.json"
+    saved = run / CONFIG
     if saved.exists() and not resume:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
     if saved.exists():
@@ -432,20 +187,25 @@ def _best_dssim(run: Path, resume: bool) -> float:
 
 
 def restore(
-    cfg: TrainConfig, meta: dict, resume: bool, device: torch.device, world: int, rank: int
+    cfg: TrainConfig,
+    meta: manifest.Manifest,
+    resume: bool,
+    device: torch.device,
+    world: int,
+    rank: int,
 ) -> Session:
     """The network, optimiser and data of a run: from its checkpoint when resuming, else new
     (input statistics from the data set)."""
     run = Path(cfg.out)
     torch.manual_seed(cfg.seed)
-    model = build(cfg, get_effect(meta["effect"]).layout)
+    model = build(cfg, get_effect(meta.effect).layout)
     model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
-    if resume and (run / "checkpoint.pt").exists():
+    if resume and (run / LAST).exists():
         state = load_checkpoint(run, device)
-        check_effect(state, meta["effect"], run)
-        _load_weights(model, state["model"])
+        check_effect(state, meta.effect, run)
+        load_weights(model, state["model"])
         optimiser.load_state_dict(state["optimiser"])
         step, before_s = state["step"], state.get("train_s", 0.0)
     elif cfg.normalise == "stats":  # a checkpoint holds its own statistics
@@ -468,7 +228,7 @@ def restore(
         cache_mb=cfg.cache_mb,
         meta=meta,
     )
-    has_val = rank == 0 and any(s["path"].startswith("val/") for s in meta["shards"])
+    has_val = rank == 0 and bool(meta.split_shards("val"))
     val_ds = (
         ShardDataset(Path(cfg.data), "val", seed=1234, loop=False, meta=meta) if has_val else None
     )
@@ -486,13 +246,15 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
         return _train(cfg, meta, resume, show_progress, choice.reason)
 
 
-def _train(cfg: TrainConfig, meta: dict, resume: bool, show_progress: bool, why: str) -> dict:
+def _train(
+    cfg: TrainConfig, meta: manifest.Manifest, resume: bool, show_progress: bool, why: str
+) -> dict:
     device = pick_device(cfg.device)
     rank, world = distributed(device)
     if device.type == "cuda" and world > 1:
         device = torch.device("cuda", rank % torch.cuda.device_count())
     session = restore(cfg, meta, resume, device, world, rank)
-    val_spp, test_spp = meta["spp"]["val"], meta["spp"]["test"]
+    val_spp, test_spp = meta.spp["val"], meta.spp["test"]
     if session.val_ds and val_spp < test_spp:
         print(
             f"note: val references have {val_spp} spp (test {test_spp}); their noise caps the "
@@ -506,7 +268,7 @@ def _train(cfg: TrainConfig, meta: dict, resume: bool, show_progress: bool, why:
     if rank == 0:
         run.mkdir(parents=True, exist_ok=True)
         saved = {**stored(cfg, run), **run_info(meta)}
-        atomic_write(run / "config.json", json.dumps(saved, indent=2))
+        atomic_write(run / CONFIG, json.dumps(saved, indent=2))
         if device.type == "cpu":  # said once the run folder is there: errors stay one line
             print(f"train: {cfg.threads} CPU threads ({why})", file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from dsgen.effects.base import EffectSpec
@@ -70,13 +71,15 @@ class RenderConfig:
     """Image folders added to the procedural texture pool."""
     min_coverage: float = 0.6
     """Reject views whose share of surface pixels is below this."""
-    params: dict = field(default_factory=dict)
-    """Effect parameters (fields of the effect's params dataclass)."""
+    params: Any = field(default_factory=dict)
+    """Effect parameters: as given, a mapping of the effect's params fields to values (strings
+    or JSON); resolved, the effect's params dataclass itself, which the kernel receives and
+    the manifest stores (`effect_params_json`)."""
 
     def resolved(self) -> RenderConfig:
         """This config with effect defaults filled in and every value checked."""
         from dsgen.effects import get_effect  # here: the command line imports this module
-        from dsgen.effects.base import make_params, params_to_json
+        from dsgen.effects.base import make_params
         from dsgen.seeds import check_sampler
 
         spec = get_effect(self.effect)
@@ -99,10 +102,18 @@ class RenderConfig:
                     "numbers a pixel's samples in 32 bits)"
                 )
         check_sampler(self.sampler)
+        params = self.params
+        if not isinstance(params, spec.params):
+            if not isinstance(params, Mapping):
+                raise ValueError(
+                    f"effect parameters {params!r}: expected NAME=VALUE settings of "
+                    f"{spec.name!r} ({', '.join(f.name for f in dataclasses.fields(spec.params))})"
+                )
+            params = make_params(spec, dict(params))
         if self.noise:
             spps = [self.spp or spec.spp, self.test_spp or spec.test_spp, self.val_spp]
             if spec.samples is not None:
-                spps = [spec.samples(make_params(spec, self.params))]
+                spps = [spec.samples(params)]
             check_noise(spec, spps)
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"--seed must be in [0, 2^32), got {self.seed}")
@@ -120,7 +131,6 @@ class RenderConfig:
         for d in self.texture_dirs:
             if not Path(d).is_dir():
                 raise ValueError(f"--textures '{d}' is not a folder")
-        params = params_to_json(make_params(spec, self.params))
         return dataclasses.replace(
             self,
             res=self.res or spec.resolution,
@@ -144,9 +154,19 @@ class RenderConfig:
 
         return NOISE_REPLICATES if self.noise else 0
 
+    @property
+    def effect_params_json(self) -> dict:
+        """The effect parameters as dataset.json, render.json and every sample json store them."""
+        from dsgen.effects.base import params_to_json
+
+        if dataclasses.is_dataclass(self.params) and not isinstance(self.params, type):
+            return params_to_json(self.params)
+        return dict(self.params)
+
     def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["scenes"], d["texture_dirs"] = list(self.scenes), list(self.texture_dirs)
+        d["params"] = self.effect_params_json
         return d
 
 

@@ -18,8 +18,8 @@ from dsgen.pipeline.config import HOLDOUT_SEED, RenderConfig
 from dsgen.scene.model import SceneError
 from dsgen.scene.recipe import Recipe, builtin_recipes, parse
 from dsgen.schema import REFERENCES, Buffer
+from dsgen.storage.jobs import Runner
 from dsgen.storage.manifest import FORMAT
-from dsgen.storage.shards import atomic_write
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -159,13 +159,20 @@ def holdout_recipes(recipes: list[Recipe]) -> list[Recipe]:
 
 def check_config(out: Path, cfg: RenderConfig) -> None:
     """Refuse `cfg` if `out` holds the render.json of a different render (resume, finalize)."""
-    path = out / "render.json"
+    path = out / MARKER
     if not path.exists():
         return
     try:
         old = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"'{path}' is not valid JSON ({e})") from e
+    check_same(out, old, cfg)
+
+
+def check_same(out: Path, stored: dict, cfg: RenderConfig) -> None:
+    """Refuse `cfg` if `stored` (the render.json in `out`) is another render, naming the keys
+    that differ, or a render in another format."""
+    old = dict(stored)
     found = old.pop("format", 1)
     if found != FORMAT:
         raise ValueError(
@@ -184,12 +191,12 @@ def check_config(out: Path, cfg: RenderConfig) -> None:
         )
 
 
-def save_config(out: Path, cfg: RenderConfig) -> None:
-    """Write `render.json`, or check that an existing one is this same render (resume)."""
-    path = out / "render.json"
-    check_config(out, cfg)
-    if path.exists():
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    saved = {"format": FORMAT, **cfg.to_json()}
-    atomic_write(path, json.dumps(saved, indent=2))  # slices may start together
+MARKER = "render.json"
+"""A render's marker: its resolved config, which a resumed render or a slice must equal."""
+
+
+def runner(out: Path, cfg: RenderConfig) -> Runner:
+    """The job of rendering `cfg` into `out`, claimed by its render.json (slices may start
+    together: each writes it atomically, and all write the same)."""
+    command = {"format": FORMAT, **cfg.to_json()}
+    return Runner("render", out, MARKER, command, lambda stored: check_same(out, stored, cfg))

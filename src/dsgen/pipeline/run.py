@@ -5,20 +5,22 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from dsgen.pipeline.plan import Job, RenderConfig, Task, check_config, resolve, save_config
+from dsgen.pipeline.plan import MARKER, Job, RenderConfig, Task, check_config, resolve, runner
 from dsgen.progress import Bar
 from dsgen.scene.recipe import load
-from dsgen.stopping import Interrupted, Stopped, signal_name
 from dsgen.storage import manifest
-from dsgen.storage.shards import remove_stale, salvage
+from dsgen.storage.manifest import Manifest
+from dsgen.storage.shards import salvage
 
 
 @dataclass(frozen=True)
 class RenderReport:
     """What one `render_dataset` call did."""
 
-    manifest: dict
+    manifest: Manifest | None
+    """None for a slice (`finalize` writes it once every slice is done)."""
     views: int
     """Views rendered by this call (complete shards and views kept from a stopped run's
     temporaries not counted)."""
@@ -27,33 +29,17 @@ class RenderReport:
     """Seconds in the render-side calls (probe rays, attribute pass, reference), all workers."""
 
 
-def input_files(params: dict) -> dict[str, dict]:
+def input_files(params: Any) -> dict[str, dict]:
     """Path and sha256 of every file an effect parameter names (the environment map)."""
     from dsgen.scene import envmaps
     from dsgen.storage.shards import sha256
 
     files = {}
-    if "envmap" in params:
-        path = envmaps.resolve(params["envmap"]).resolve()
+    envmap = getattr(params, "envmap", None)
+    if envmap is not None:
+        path = envmaps.resolve(envmap).resolve()
         files["envmap"] = {"path": str(path), "sha256": sha256(path)}
     return files
-
-
-def check_out(out: Path) -> None:
-    """Refuse an output path that is a file, or a folder holding anything but a render (its
-    render.json): a merged, ingested or foreign folder is never written into."""
-    if out.exists() and not out.is_dir():
-        raise ValueError(
-            f"--out '{out}' is a file; expected a folder (new or a data set to resume)"
-        )
-    if out.is_dir() and not (out / "render.json").is_file():
-        found = sorted(p.name for p in out.iterdir())
-        if found:
-            shown = ", ".join(found[:4]) + (", ..." if len(found) > 4 else "")
-            raise ValueError(
-                f"--out '{out}' holds {shown} but no render.json: not a render of dsgen's; "
-                "expected a new or empty folder, or a render to resume"
-            )
 
 
 def recorded(out: Path, job: Job) -> dict[str, str]:
@@ -65,14 +51,14 @@ def recorded(out: Path, job: Job) -> dict[str, str]:
         return {}
     meta = manifest.read(out, strict=False, any_format=True)
     own = {t.shard for t in job.tasks}
-    foreign = sorted(e["path"] for e in meta["shards"] if e["path"] not in own)
+    foreign = sorted(e.path for e in meta.shards if e.path not in own)
     if foreign:
         raise ValueError(
             f"'{path}' lists {len(foreign)} shards this render does not make ({foreign[0]}, "
             "...: augmented or merged into); rendering would drop them from it; expected a "
             "render's own folder"
         )
-    return {e["path"]: e["sha256"] for e in meta["shards"]}
+    return {e.path: e.sha256 for e in meta.shards}
 
 
 def select(tasks: list[Task], task_index: int | None, num_tasks: int | None) -> list[Task]:
@@ -102,22 +88,28 @@ def render_dataset(
     writes dataset.json, a slice leaves that to `finalize` once every slice is done."""
     start = time.perf_counter()
     out = Path(out)
-    check_out(out)
     job = resolve(cfg)
+    writer = runner(out, job.cfg)
+    writer.claim()  # a merged, ingested or foreign folder is never written into
     recorded(out, job)  # for its refusal only, before any work; finalize uses the hashes
     check_executor(executor, workers)
     workers = workers or 1
     mine = select(tasks or list(job.tasks), task_index, num_tasks)
     todo = [t for t in mine if not (out / t.shard).exists()]
     load_needed(job, todo, variant, executor, workers)
-    save_config(out, job.cfg)
-    try:
+    writer.start()
+    total = sum(t.count for t in mine)
+    done = total - sum(t.count for t in todo)
+    label = f"{job.cfg.effect} -> {out}"
+
+    def how_far() -> str:
+        return progress_line(out, mine)
+
+    with writer.running(total, "views", done, show_progress, how_far, label) as bar:
         seconds, variants, rendered = dispatch(
-            job, out, variant, mine, todo, show_progress, executor, address, workers
+            job, out, variant, todo, bar, executor, address, workers
         )
-    except (KeyboardInterrupt, Stopped) as e:
-        raise Interrupted(signal_name(e), progress_line(out, mine)) from None
-    meta = {} if task_index is not None else finalize(job, out, variants)
+    meta = None if task_index is not None else finalize(job, out, variants)
     return RenderReport(meta, rendered, time.perf_counter() - start, seconds)
 
 
@@ -164,39 +156,33 @@ def dispatch(
     job: Job,
     out: Path,
     variant,
-    mine: list[Task],
     todo: list[Task],
-    show_progress: bool,
+    bar: Bar,
     executor: str,
     address: str | None,
     workers: int,
 ) -> tuple[float, set[str], int]:
-    """Run the tasks still to do on the executor with a progress bar over `mine`; (render
-    seconds, variants, views rendered)."""
+    """Run the tasks still to do on the executor, advancing `bar`; (render seconds, variants,
+    views rendered)."""
     from dsgen.pipeline import executors
 
-    total = sum(t.count for t in mine)
-    done = total - sum(t.count for t in todo)
-    with Bar(f"{job.cfg.effect} -> {out}", total, "views", done, show_progress) as bar:
-        rendered = [0]
+    rendered = [0]
 
-        def tick(views: int, kept: bool = False) -> None:
-            (bar.skip if kept else bar.advance)(views)
-            rendered[0] += 0 if kept else views
+    def tick(views: int, kept: bool = False) -> None:
+        (bar.skip if kept else bar.advance)(views)
+        rendered[0] += 0 if kept else views
 
-        if executor == "ray":
-            seconds, variants = executors.on_ray(job, out, variant, todo, address, tick)
-        elif workers == 1:  # this process keeps its own thread count (--threads)
-            seconds, variants = executors.in_process(job, out, variant, todo, 0, tick)
-        else:
-            threads = executors.threads_per_worker(workers)
-            seconds, variants = executors.in_processes(
-                job, out, variant, todo, workers, threads, tick
-            )
+    if executor == "ray":
+        seconds, variants = executors.on_ray(job, out, variant, todo, address, tick)
+    elif workers == 1:  # this process keeps its own thread count (--threads)
+        seconds, variants = executors.in_process(job, out, variant, todo, 0, tick)
+    else:
+        threads = executors.threads_per_worker(workers)
+        seconds, variants = executors.in_processes(job, out, variant, todo, workers, threads, tick)
     return seconds, variants, rendered[0]
 
 
-def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = None) -> dict:
+def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = None) -> Manifest:
     """Write dataset.json from the shards present (listing missing ones) after checking that
     `cfg` is the render of `out`; drop temporaries whose writers are gone (those of renders still
     running stay)."""
@@ -206,23 +192,24 @@ def finalize(cfg: RenderConfig | Job, out: Path, variants: set[str] | None = Non
 
     out = Path(out)
     job = resolve(cfg)
-    if not (out / "render.json").is_file():
-        raise ValueError(f"'{out}' holds no render (no render.json); nothing to finalize")
+    if not (out / MARKER).is_file():
+        raise ValueError(f"'{out}' holds no render (no {MARKER}); nothing to finalize")
     check_config(out, job.cfg)
     hashes = recorded(out, job)
-    remove_stale(out)
     variant = ", ".join(sorted(variants)) if variants else backend.variant()
     shards = {t.shard: t.count for t in job.tasks}
     done = [rel for rel in shards if (out / rel).exists()]
-    return manifest.write(
-        out,
-        config=job.cfg.to_json(),
-        attributes=list(job.stored),
-        reference=job.reference,
-        scenes=job.scenes_by_split(),
-        shards=shards,
-        versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
-        files=input_files(job.cfg.params),
-        noise=manifest.relative_noise(out, done) if job.cfg.noise else None,
-        recorded=hashes,
+    return runner(out, job.cfg).finish(
+        lambda: manifest.write(
+            out,
+            config=job.cfg.to_json(),
+            attributes=list(job.stored),
+            reference=job.reference,
+            scenes=job.scenes_by_split(),
+            shards=shards,
+            versions={"dsgen": __version__, "mitsuba": version("mitsuba"), "variant": variant},
+            files=input_files(job.cfg.params),
+            noise=manifest.relative_noise(out, done) if job.cfg.noise else None,
+            recorded=hashes,
+        )
     )

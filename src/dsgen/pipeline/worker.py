@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from dsgen import __version__, backend
-from dsgen.effects.base import ViewContext, make_params
+from dsgen.effects.base import ViewContext
 from dsgen.pipeline.plan import Job, Task
 from dsgen.render.attributes import render_attributes
 from dsgen.render.geometry import RenderScene
@@ -41,7 +41,7 @@ class TaskRenderer:
         self.job = job
         self.variant = backend.variant(variant)
         self.spec = job.spec
-        self.effect = self.spec.make_renderer(make_params(self.spec, cfg.params))
+        self.effect = self.spec.make_renderer(cfg.params)  # resolved: the params dataclass
         pool = textures.pool([Path(d) for d in cfg.texture_dirs])
         self.textures = TexturePool(pool)
         self.view_cfg = ViewConfig(
@@ -120,7 +120,7 @@ class TaskRenderer:
             reference_noise=noise_summary(out.reference, out.stderr, attributes["mask"]),
             seed=self.cfg.view_seed,
             effect=self.spec.name,
-            effect_params=self.cfg.params,
+            effect_params=self.cfg.effect_params_json,
             effect_view=out.params,
             recipe=self.recipe_json(task.scene),
             buffers=self.attrs,
@@ -212,7 +212,7 @@ class TaskRenderer:
             "noise_replicates": self.cfg.noise_replicates,
             "seed": self.cfg.view_seed,
             "effect": self.spec.name,
-            "effect_params": self.cfg.params,
+            "effect_params": self.cfg.effect_params_json,
             "recipe": self.recipe_json(task.scene),
             "attributes": [b.name for b in self.attrs],
             "reference": self.ref.name,

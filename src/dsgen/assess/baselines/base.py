@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from dsgen.storage.manifest import Manifest
+
 
 @dataclass
 class Frame:
@@ -93,5 +95,5 @@ class BaselineSpec:
     """Named settings, e.g. the paper's same-time setting."""
     ladder: tuple[dict, ...] = ()
     """Settings of rising cost; `--same-time` picks the dearest one within the network's time."""
-    data_defaults: Callable[[dict], dict] = lambda meta: {}
+    data_defaults: Callable[[Manifest], dict] = lambda meta: {}
     """Settings that follow from a data set's manifest (dataset.json), under presets and values."""

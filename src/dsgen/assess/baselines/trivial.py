@@ -10,6 +10,7 @@ import torch
 from dsgen.assess.baselines.base import BaselineSpec, Frame
 from dsgen.effects import get_effect
 from dsgen.schema import REFERENCES
+from dsgen.storage.manifest import Manifest
 
 
 @dataclass(frozen=True)
@@ -30,10 +31,10 @@ def shade(frame: Frame, p: TrivialParams) -> torch.Tensor:
     return torch.full((b, p.channels, h, w), p.value, device=frame.device)
 
 
-def data_defaults(meta: dict) -> dict:
+def data_defaults(meta: Manifest) -> dict:
     """The reference's channel count; L exactly where the effect's network reads it."""
-    channels = REFERENCES[next(iter(meta["reference"]))].channels
-    return {"channels": channels, "light": "L" in get_effect(meta["effect"]).inputs}
+    channels = REFERENCES[meta.reference_name].channels
+    return {"channels": channels, "light": "L" in get_effect(meta.effect).inputs}
 
 
 SPEC = BaselineSpec(
