@@ -263,6 +263,21 @@ def test_a_mitsuba_xml_scene_keeps_normals_uvs_and_its_bitmap(tmp_path, mi):
     np.testing.assert_allclose(ours["Rdiff"][m], theirs[..., 3:6][m], atol=2e-3)
 
 
+def test_a_mitsuba_xml_bitmap_untextured_keeps_the_grey_of_an_asset_without_colours(tmp_path, mi):
+    """material = "asset" with texture = "none" on a Mitsuba XML mesh whose only colour is its
+    bitmap: the grey of an asset without a material (its rdiff was None, which no view renders)."""
+    xml = tmp_path / "duck.xml"
+    xml.write_text(f"""<scene version="3.0.0">
+  <shape type="obj" id="duck"><string name="filename" value="{DATA / "duck.obj"}"/>
+    <bsdf type="diffuse"><texture type="bitmap" name="reflectance">
+      <string name="filename" value="{DATA / "duckCM.png"}"/></texture></bsdf></shape>
+</scene>""")
+    mesh = f'path = "{xml.name}"\nmaterial = "asset"\ntexture = "none"'
+    (duck,) = load(tmp_path, "x", mesh).objects
+    assert duck.texture_mode == "none" and duck.texture is None
+    assert duck.material == Material((0.5, 0.5, 0.5), (0.0, 0.0, 0.0), 1.0)
+
+
 def test_texture_modes_are_chosen_independently_of_materials(tmp_path):
     """material = "asset" with texture = "random" keeps the asset's colours under pool
     textures drawn per view; a fixed table keeps no texture unless asked, as before."""

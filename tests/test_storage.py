@@ -13,7 +13,7 @@ import pytest
 
 from dsgen.schema import ATTRIBUTES, REFERENCES, get_attribute
 from dsgen.storage import exr
-from dsgen.storage.shards import ShardWriter, read_samples
+from dsgen.storage.shards import DamagedShard, ShardWriter, read_samples, salvage
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,3 +117,18 @@ def test_sample_keys_cannot_break_member_names(tmp_path):
     with pytest.raises(ValueError, match="must not contain"):
         with ShardWriter(tmp_path / "x.tar") as w:
             w.write("a.b", {"json": b"{}"})
+
+
+def test_a_shard_with_a_folder_member_is_damaged_not_a_crash(tmp_path):
+    """A tar member that is no file (no shard holds one) is damage: read_samples names the
+    shard, salvage keeps the samples before it."""
+    path = tmp_path / "x.tar"
+    with ShardWriter(path) as w:
+        w.write("k-000000", {"json": b"{}"})
+    with tarfile.open(path, "a") as tar:
+        folder = tarfile.TarInfo("k-000001")
+        folder.type = tarfile.DIRTYPE
+        tar.addfile(folder)
+    with pytest.raises(DamagedShard, match="is not a file"):
+        list(read_samples(path))
+    assert salvage(path) == [("k-000000", {"json": b"{}"})]

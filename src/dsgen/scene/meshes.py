@@ -182,7 +182,7 @@ def finish(part: Part, how: Import, where: str) -> SceneObject:
     texture_mode = how.texture or default_texture(how.material, part, uv)
     if how.material == "asset":
         material = part.material or Material((0.5, 0.5, 0.5), (0.0, 0.0, 0.0), 1.0)
-        if texture_mode != "asset" and part.texture is not None:
+        if texture_mode != "asset" and part.texture is not None and part.untextured is not None:
             material = dataclasses.replace(material, rdiff=part.untextured)
     if texture_mode == "asset" and (part.texture is None or uv is None):
         raise SceneError(

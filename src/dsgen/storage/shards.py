@@ -178,10 +178,18 @@ def _by_key(members: Iterator[tuple[str, bytes]]) -> Iterator[tuple[str, dict[st
         yield key, sample
 
 
+def _read(tar: tarfile.TarFile, info: tarfile.TarInfo) -> bytes:
+    """A member's bytes; one that is no file (a directory: no shard holds one) is damage."""
+    f = tar.extractfile(info)
+    if f is None:
+        raise tarfile.ReadError(f"member '{info.name}' is not a file")
+    return f.read()
+
+
 def _members(path: Path) -> Iterator[tuple[str, bytes]]:
     with tarfile.open(path, "r") as tar:
         for info in tar:
-            yield info.name, tar.extractfile(info).read()
+            yield info.name, _read(tar, info)
 
 
 def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
@@ -199,7 +207,7 @@ def _whole_members(path: Path) -> Iterator[tuple[str, bytes]]:
     try:
         with tarfile.open(path, "r|") as tar:
             for info in tar:
-                data = tar.extractfile(info).read()
+                data = _read(tar, info)
                 if len(data) != info.size:
                     return
                 yield info.name, data
