@@ -6,8 +6,9 @@ import contextlib
 import functools
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal, Protocol
 
 import click
 import typer
@@ -33,8 +34,9 @@ ViewsOption = Annotated[
 ]
 
 
-def _base(name: str) -> type:
-    """A click exception class as the installed typer raises it (newer typers vendor click)."""
+def _base(name: str) -> Any:
+    """A click exception class as the installed typer raises it (newer typers vendor click):
+    which class it is depends on the typer installed, so it has no static type."""
     return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
 
 
@@ -46,12 +48,20 @@ class OneLineErrors(TyperGroup):
     argument) are one line naming the value and what was expected, and exit code 2, as every
     other bad input is; help, completion and the commands' own exits are click's."""
 
-    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        windows_expand_args: bool = True,
+        **extra: Any,
+    ) -> Any:
         argv = list(sys.argv[1:] if args is None else args)
         if not standalone_mode:
-            return super().main(argv, prog_name, complete_var, False, **extra)
+            return super().main(argv, prog_name, complete_var, False, windows_expand_args, **extra)
         try:
-            code = super().main(argv, prog_name, complete_var, False, **extra)
+            code = super().main(argv, prog_name, complete_var, False, windows_expand_args, **extra)
         except UsageError as e:
             if type(e).__name__ == "NoArgsIsHelpError":  # `dsgen` alone: the help
                 e.show()
@@ -68,7 +78,13 @@ class OneLineErrors(TyperGroup):
         sys.exit(code if isinstance(code, int) else 0)
 
 
-def usage_message(e: Exception, argv: list[str]) -> str:
+class ClickError(Protocol):
+    """What `usage_message` reads of a click exception (typer's vendored click, or click)."""
+
+    def format_message(self) -> str: ...
+
+
+def usage_message(e: ClickError, argv: list[str]) -> str:
     """A usage error in one line; a bad option value is named as it was given."""
     text = " ".join(e.format_message().split())
     param = getattr(e, "param", None)
@@ -279,7 +295,7 @@ def render(
     if threads < 0:
         raise ValueError(f"--threads must be >= 0 (0: all cores), got {threads}")
     check_executor(executor, workers)
-    params = parse_params(param or [])
+    params: dict[str, str | float] = dict(parse_params(param or []))
     for option, value in (
         ("ao_radius", ao_radius),
         ("ao_weighting", ao_weighting),

@@ -65,7 +65,9 @@ def config_fields(cls: type) -> list[Field]:
 
 def field_docs(cls: type) -> dict[str, str]:
     """Each field's docstring (the string literal under it), from the class's source."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    top = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0]
+    assert isinstance(top, ast.ClassDef)  # the source of a class
+    body = top.body
     docs = {}
     for node, doc in zip(body, [*body[1:], None], strict=True):
         if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
@@ -120,7 +122,7 @@ def config_options(cls: type, exclude: tuple[str, ...] = ()):
                         values[name] = value
             return command(fields=values, **kwargs)
 
-        wrapped.__signature__ = inspect.Signature(params)
+        wrapped.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
         wrapped.__annotations__ = {p.name: p.annotation for p in params}
         return wrapped
 

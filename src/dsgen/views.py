@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from dsgen.camera import Camera, look_at
-from dsgen.scene.model import Material, PointLight, Scene, SceneObject
+from dsgen.scene.model import Material, PointLight, Scene, SceneObject, triple
 from dsgen.seeds import view_rng
 
 
@@ -111,10 +111,6 @@ def camera_box(bounds: np.ndarray) -> np.ndarray:
     )
 
 
-def _floats(a: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(x) for x in a)
-
-
 def sample_material(rng: np.random.Generator, cfg: ViewConfig) -> Material:
     """Random Phong parameters with Rdiff + Rspec <= 1 per channel (energy conserving)."""
     rspec = rng.uniform(0.0, 0.5) * rng.uniform(0.7, 1.0, 3)
@@ -122,7 +118,7 @@ def sample_material(rng: np.random.Generator, cfg: ViewConfig) -> Material:
     rgloss = float(np.exp(rng.uniform(np.log(2.0), np.log(256.0))))
     rscatt = np.exp(rng.uniform(np.log(0.002), np.log(0.05))) * rng.uniform(0.3, 1.0, 3)
     texture, tile = sample_texture(rng, cfg)
-    return Material(_floats(rdiff), _floats(rspec), rgloss, _floats(rscatt), texture, tile)
+    return Material(triple(rdiff), triple(rspec), rgloss, triple(rscatt), texture, tile)
 
 
 def sample_texture(rng: np.random.Generator, cfg: ViewConfig) -> tuple[int, float]:
@@ -154,7 +150,7 @@ def sample_light(rng: np.random.Generator, bounds: np.ndarray) -> PointLight:
     top = lo[1] + max(1.0, 0.9 * (hi[1] - lo[1]))
     pos = rng.uniform([lo[0], lo[1] + 0.3, lo[2]], [hi[0], top, hi[2]])
     power = rng.uniform(0.5, 1.5) * 2 * np.pi * (0.25 * size) ** 2
-    return PointLight(_floats(pos), _floats(power * rng.uniform(0.8, 1.2, 3)))
+    return PointLight(triple(pos), triple(power * rng.uniform(0.8, 1.2, 3)))
 
 
 def light_for(
@@ -169,6 +165,8 @@ def light_for(
             return light
         if lit > best_lit:
             best, best_lit = light, lit
+    if best is None:
+        raise ValueError(f"light_tries must be at least 1, got {cfg.light_tries}")
     return best
 
 

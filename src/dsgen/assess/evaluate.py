@@ -11,6 +11,7 @@ import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -28,6 +29,9 @@ from dsgen.progress import Bar
 from dsgen.schema import ATTRIBUTES, REFERENCES, SPLITS
 from dsgen.storage import exr, jsondata, manifest
 from dsgen.storage.shards import atomic_write
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 BATCH = 4
 """Samples a baseline shades at once."""
@@ -52,7 +56,7 @@ class Method:
     """A classic shader with its settings, ready to shade a data set's samples."""
 
     spec: BaselineSpec
-    params: object
+    params: DataclassInstance
 
     @property
     def name(self) -> str:
@@ -126,7 +130,7 @@ def _with_mean(methods: list[Method], ds: ShardDataset, layout_has_l: bool) -> l
 
 
 def _summary(entries: list[dict]) -> dict:
-    out = {"samples": len(entries)}
+    out: dict[str, float] = {"samples": len(entries)}
     for k in entries[0]:
         v = float(np.mean([e[k] for e in entries]))
         out[k] = v
@@ -156,6 +160,8 @@ def score(
     methods = _with_mean(methods, data, "L" in data.layout.inputs)
     dev = pick_device(device)
     if model is not None:
+        if layout is None:
+            raise ValueError("score: a network needs its layout")
         model = model.to(dev)
     per_scene: dict[str, list] = {}
     rows: dict[str, list] = {}
@@ -165,7 +171,11 @@ def score(
             m.name: m.shade([(a, j) for _, a, _, j in chunk], effect_params, dev) for m in methods
         }
         for i, (key, arrays, ref, info) in enumerate(chunk):
-            images = {"network": predict(model, layout, arrays, ref)} if model is not None else {}
+            images = (
+                {"network": predict(model, layout, arrays, ref)}
+                if model is not None and layout is not None  # a model comes with its layout
+                else {}
+            )
             images.update({m: out[i] for m, out in shaded.items()})
             entry = {
                 "ssim" if name == "network" else f"{name}_ssim": image_ssim(img, ref)
@@ -408,6 +418,8 @@ def export_onnx(run: Path, path: Path) -> Path:
     if not path.parent.is_dir():
         raise ValueError(f"--out '{path}': its folder does not exist")
     net = load_model(run)
+    if net.cfg.levels is None:  # a run's config.json is a resolved one
+        raise ValueError(f"'{run}': its config.json names no levels")
     m = 2 ** (net.cfg.levels - 1)
     x = torch.zeros(1, net.layout.in_channels, m, m)
     buffer = io.BytesIO()
@@ -418,7 +430,7 @@ def export_onnx(run: Path, path: Path) -> Path:
         torch.onnx.export(
             net.model,
             (x,),
-            buffer,
+            buffer,  # type: ignore[arg-type]  # torch types f as a path; TorchScript takes files
             input_names=["attributes"],
             output_names=["shading"],
             dynamic_axes={

@@ -41,7 +41,7 @@ def row(run: Path, split: str = "test") -> dict:
     overall = table["overall"]
     scores = {k[: -len("_ssim")]: v for k, v in overall.items() if k.endswith("_ssim")}
     classic = {k: v for k, v in scores.items() if k != "trivial"}
-    best = max(classic, key=classic.get) if classic else None
+    best = max(classic, key=classic.__getitem__) if classic else None
     timed = table.get("same_time", {})
     paper_ssim, paper_ms = PAPER.get(spec.name, (None, None))
     return {

@@ -8,12 +8,16 @@ import functools
 import statistics
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 
 from dsgen import threads
 from dsgen.assess.baselines.base import BaselineSpec, Frame
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 WIDTH, HEIGHT = 768, 512
 """Table 1's frame size."""
@@ -58,7 +62,8 @@ def network_pass(
     channels, Layout.per_frame), channels-last as the trainer runs it."""
     x = torch.zeros(batch, in_channels, HEIGHT, WIDTH, device=device)
     x = x.contiguous(memory_format=torch.channels_last)
-    model = model.to(device, memory_format=torch.channels_last).eval()
+    # Module.to's overloads lack memory_format, which it takes
+    model = model.to(device, memory_format=torch.channels_last).eval()  # type: ignore[call-overload]
     return functools.partial(model, x)
 
 
@@ -84,7 +89,7 @@ def _once(fn: Callable[[], object], sync: Callable[[], object]) -> float:
 
 def same_time(
     network: Callable[[], object],
-    methods: dict[str, tuple[BaselineSpec, object]],
+    methods: dict[str, tuple[BaselineSpec, DataclassInstance]],
     frame: Frame,
     rounds: int = ROUNDS,
 ) -> dict:
@@ -104,7 +109,7 @@ def same_time(
             walked[name] = []
             for rung in spec.ladder or ({},):
                 params = dataclasses.replace(base, **rung)
-                fn = functools.partial(spec.shade, frame, params)
+                fn: Callable[[], object] = functools.partial(spec.shade, frame, params)
                 _once(fn, sync)  # warm-up
                 walked[name].append((rung, fn, [_once(fn, sync)]))
                 if walked[name][-1][2][0] > net_times[0]:
@@ -122,7 +127,7 @@ def same_time(
     return {"network_ms": net_ms, "methods": chosen, "busy_cores": watch.others()}
 
 
-def _dearest(base, ladder: list[tuple[dict, float]], budget_ms: float) -> dict:
+def _dearest(base: DataclassInstance, ladder: list[tuple[dict, float]], budget_ms: float) -> dict:
     """The dearest of the timed settings within `budget_ms` (the cheapest if none is), with
     every setting's time."""
     within = [(r, ms) for r, ms in ladder if ms <= budget_ms]

@@ -72,7 +72,7 @@ def augment_dataset(
             "would mirror the scene but not the map; pass --allow-env-flips to flip anyway"
         )
     in_place = out is None or Path(out).resolve() == ds.resolve()
-    out = ds if in_place else Path(out)
+    out = ds if out is None or in_place else Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out '{out}' is a file; expected a folder")
     done = meta.get("augmentation")
@@ -112,8 +112,8 @@ def augment_dataset(
                 calls = [(ds / rel, target, todo, meta) for rel, target in jobs]
                 executors.ray_map(augment_shard, calls, bar.advance, address)
             else:
-                for rel, target in jobs:
-                    bar.advance(augment_shard(ds / rel, target, todo, meta))
+                for rel, path in jobs:
+                    bar.advance(augment_shard(ds / rel, path, todo, meta))
     except (KeyboardInterrupt, Stopped) as e:
         whole = sum((out / t).exists() for t in targets.values())
         raise Interrupted(signal_name(e), f"{whole} of {len(targets)} shards written") from None

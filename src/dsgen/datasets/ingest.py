@@ -23,6 +23,7 @@ import os
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image
@@ -88,15 +89,15 @@ def frames(seq: Path) -> list[Frame]:
     if (seq / "rgb.txt").is_file():
         rgb, depth = _tum_list(seq / "rgb.txt"), _tum_list(seq / "depth.txt")
         stamps = np.array([t for t, _ in depth])
-        out = []
+        out: list[Frame] = []
         for t, name in rgb:
             j = int(np.abs(stamps - t).argmin()) if len(stamps) else -1
             if j >= 0 and abs(stamps[j] - t) <= 0.02:
                 out.append(Frame(seq.name, len(out), seq / name, seq / depth[j][1]))
         return out
-    depth = {p.stem: p for p in sorted((seq / "depth").glob("*")) if p.suffix in DEPTH_SUFFIXES}
-    names = [p for p in sorted((seq / "rgb").glob("*.png")) if p.stem in depth]
-    return [Frame(seq.name, i, p, depth[p.stem]) for i, p in enumerate(names)]
+    files = {p.stem: p for p in sorted((seq / "depth").glob("*")) if p.suffix in DEPTH_SUFFIXES}
+    names = [p for p in sorted((seq / "rgb").glob("*.png")) if p.stem in files]
+    return [Frame(seq.name, i, p, files[p.stem]) for i, p in enumerate(names)]
 
 
 TUM_DEPTH_SCALE = 5000.0
@@ -105,7 +106,8 @@ TUM_DEPTH_SCALE = 5000.0
 def calibration(cfg: IngestConfig, seq: Path) -> tuple[Intrinsics, float]:
     """A sequence's intrinsics and depth scale: the options, else its (or SRC's)
     intrinsics.json, whose optional depth_scale defaults to TUM's 5000."""
-    found, where = {}, ""
+    found: dict[str, Any] = {}
+    where = ""
     for folder in (seq, Path(cfg.src)):
         if (folder / "intrinsics.json").is_file():
             where = str(folder / "intrinsics.json")
@@ -122,8 +124,8 @@ def calibration(cfg: IngestConfig, seq: Path) -> tuple[Intrinsics, float]:
     if cfg.intrinsics:
         return Intrinsics.parse(cfg.intrinsics), scale
     if found:
-        values = (number(found, c, where) for c in ("fx", "fy", "cx", "cy"))
-        return Intrinsics.checked(*values, f"'{where}'"), scale
+        fx, fy, cx, cy = (number(found, c, where) for c in ("fx", "fy", "cx", "cy"))
+        return Intrinsics.checked(fx, fy, cx, cy, f"'{where}'"), scale
     raise ValueError(
         f"no intrinsics for '{seq}': pass --intrinsics fx,fy,cx,cy or add intrinsics.json"
     )
@@ -162,6 +164,8 @@ def read_depth(path: Path, cfg: IngestConfig, k: Intrinsics, scale: float) -> np
     raw = raw[..., 0] if raw.ndim == 3 else raw
     raw = np.where(np.isfinite(raw), raw, 0.0)
     if cfg.disparity:
+        if cfg.stereo_baseline is None:  # IngestConfig.checked refuses this
+            raise ValueError("--disparity needs --stereo-baseline, metres, > 0")
         d = raw + cfg.doffs
         return np.where(
             (raw > 0) & (d > 0), k.fx * cfg.stereo_baseline / np.where(d > 0, d, 1.0), 0.0
@@ -187,7 +191,7 @@ def check_frames(by_split: dict[str, list[Frame]], cfg: IngestConfig, calib: dic
     """Every frame's colour fits --crop and --res and all come out one size (read from the
     image headers), and its depth reads (16-bit, or metres) with some pixels in range: all
     before anything is written (an all-zero depth made empty samples that verify passed)."""
-    sizes = {}
+    sizes: dict[tuple[int, int], Path] = {}
     for f in (f for fs in by_split.values() for f in fs):
         with Image.open(f.rgb) as image:
             sizes.setdefault(fitted_size(*image.size, cfg), f.rgb)

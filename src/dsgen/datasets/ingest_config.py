@@ -110,9 +110,9 @@ class IngestConfig:
         ):
             if not 0 <= v < 1:
                 raise ValueError(f"{name} must be in [0, 1), got {v}")
-        for name, v in (("--crop", self.crop), ("--res", self.res)):
-            if v is not None and v < 8:
-                raise ValueError(f"{name} must be >= 8 pixels, got {v}")
+        for name, px in (("--crop", self.crop), ("--res", self.res)):
+            if px is not None and px < 8:
+                raise ValueError(f"{name} must be >= 8 pixels, got {px}")
         if self.shard_size < 1:
             raise ValueError(f"--shard-size must be >= 1, got {self.shard_size}")
         if self.intrinsics:

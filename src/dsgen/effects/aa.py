@@ -18,6 +18,11 @@ class AAParams:
             raise ValueError(f"factor must be in [1, 32] samples per axis, got {self.factor}")
 
 
+def samples(params: AAParams) -> int:
+    """Samples per pixel: factor^2."""
+    return params.factor**2
+
+
 def make_renderer(params: AAParams):
     """Direct light averaged over factor^2 points inside each pixel, drawn by the sampler (a
     sobol net beat the regular grid it replaced: 0.6 against 1.0 thousandths RMSE on room at
@@ -26,7 +31,7 @@ def make_renderer(params: AAParams):
 
     def render(ctx: ViewContext) -> EffectOutput:
         radiance = shade(ctx.rs, ctx.table, ctx.view.light)
-        spp = SPEC.samples(params)
+        spp = samples(params)
         image, error = ctx.estimate(radiance, jitter=True, spp=spp)
         return EffectOutput(image, params={"supersampling": spp}, stderr=error)
 
@@ -45,7 +50,7 @@ SPEC = EffectSpec(
     spp=64,
     test_spp=64,
     params=AAParams,
-    samples=lambda params: params.factor**2,
+    samples=samples,
     make_renderer=make_renderer,
     texture_prob=1.0,
 )

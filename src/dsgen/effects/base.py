@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -228,11 +228,21 @@ class EffectSpec:
         return [ATTRIBUTES[n] for n in names]
 
 
-def make_params(spec: EffectSpec, values: dict) -> Any:
+class HasParams(Protocol):
+    """What `make_params` reads of an EffectSpec or a BaselineSpec."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def params(self) -> type: ...
+
+
+def make_params(spec: HasParams, values: dict) -> Any:
     """The params dataclass of an effect or baseline from strings or JSON values, each coerced to
     its field type."""
     fields = {f.name: f for f in dataclasses.fields(spec.params)}
-    kwargs = {}
+    kwargs: dict[str, Any] = {}
     for name, value in values.items():
         if name not in fields:
             raise ValueError(f"{spec.name!r} has no parameter {name!r}; known: {', '.join(fields)}")

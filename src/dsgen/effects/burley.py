@@ -22,6 +22,8 @@ Choices and limits:
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 
 MIN_COS = 0.05
@@ -30,17 +32,25 @@ TINY = np.float32(1e-20)
 """Smallest mean free path and distance, metres: keeps divisions finite (d = 0 is no scattering)."""
 
 
-def profile(r: np.ndarray, d: np.ndarray) -> np.ndarray:
+def profile(r: np.ndarray, d: np.ndarray | float) -> np.ndarray:
     """Christensen-Burley R(r) for r > 0 (1/m^2); r and d in metres, broadcast together."""
     return (np.exp(-r / d) + np.exp(-r / (3 * d))) / (8 * np.pi * d * r)
 
 
-def profile_cdf(r: np.ndarray, d: np.ndarray) -> np.ndarray:
+@overload
+def profile_cdf(r: float, d: float) -> float: ...
+@overload
+def profile_cdf(r: np.ndarray, d: np.ndarray | float) -> np.ndarray: ...
+def profile_cdf(r: np.ndarray | float, d: np.ndarray | float) -> np.ndarray | float:
     """Fraction of the profile's energy within radius r (closed form of 2 pi int_0^r R(t) t dt)."""
     return 1 - (np.exp(-r / d) + 3 * np.exp(-r / (3 * d))) / 4
 
 
-def scale(albedo: np.ndarray) -> np.ndarray:
+@overload
+def scale(albedo: float) -> float: ...
+@overload
+def scale(albedo: np.ndarray) -> np.ndarray: ...
+def scale(albedo: np.ndarray | float) -> np.ndarray | float:
     """Christensen-Burley s(A) = d / l for the searchlight configuration, albedo A in [0, 1]."""
     return 1.85 - albedo + 7 * np.abs(albedo - 0.8) ** 3
 

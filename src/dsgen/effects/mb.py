@@ -41,6 +41,7 @@ def choose_motion(params: MBParams, ctx: ViewContext) -> dict[int, np.ndarray]:
     """World displacement over the exposure (3,) per moving object index."""
     obj, Ds = ctx.attributes["object"], ctx.attributes["Ds"][..., 0]
     visible = np.unique(obj[obj >= 0])
+    movers: np.ndarray | list[int]
     if params.movers == "random":
         share = params.moving.sample(ctx.rng)
         movers = visible[ctx.rng.random(len(visible)) < share]
@@ -82,7 +83,7 @@ def make_renderer(params: MBParams):
         times = min(params.times, ctx.spp)
         per_time = [ctx.spp // times + (i < ctx.spp % times) for i in range(times)]
         shutter = (np.arange(times) + ctx.rng.random(times)) / times
-        total = 0.0
+        total: np.ndarray | float = 0.0
         with ctx.rs.displaced() as move:
             for i, (t, spp) in enumerate(zip(shutter, per_time, strict=True)):
                 origins = move({k: (t - 0.5) * D for k, D in motion.items()})
@@ -99,6 +100,7 @@ def make_renderer(params: MBParams):
             "displacement_m": [D.tolist() for D in motion.values()],
             "shutter_times": shutter.tolist(),
         }
+        assert isinstance(total, np.ndarray)  # a sum over times >= 1 instants
         return EffectOutput((total / ctx.spp).astype(np.float32), {"F": F}, info)
 
     return render

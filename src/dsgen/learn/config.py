@@ -141,7 +141,7 @@ class TrainConfig:
             )
         if self.lr is not None and not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"--lr must be a finite number > 0, got {self.lr}")
-        for name, value, low in (
+        for name, count, low in (
             ("--checkpoint-every", self.checkpoint_every, 1),
             ("--val-every", self.val_every, 1),
             ("--val-batches", self.val_batches, 1),
@@ -151,21 +151,19 @@ class TrainConfig:
             ("--levels", self.levels, 1),
             ("--kernel", self.kernel, 1),
         ):
-            if value is not None and value < low:
-                raise ValueError(f"{name} must be >= {low}, got {value}")
-        shape = dataclasses.replace(
-            self,
-            u0=spec.u0 if self.u0 is None else self.u0,
-            levels=spec.levels if self.levels is None else self.levels,
-            kernel=spec.kernel if self.kernel is None else self.kernel,
-        )
+            if count is not None and count < low:
+                raise ValueError(f"{name} must be >= {low}, got {count}")
+        u0 = spec.u0 if self.u0 is None else self.u0
+        levels = spec.levels if self.levels is None else self.levels
+        kernel = spec.kernel if self.kernel is None else self.kernel
+        shape = dataclasses.replace(self, u0=u0, levels=levels, kernel=kernel)
         size = min(meta["resolution"])  # images are padded to a multiple of 2^(levels - 1)
-        if 2 ** (shape.levels - 1) > 4 * size:
+        if 2 ** (levels - 1) > 4 * size:
             raise ValueError(
-                f"--levels {shape.levels}: the images ({size} px) would be padded to "
-                f"{2 ** (shape.levels - 1)} px; expected at most {(4 * size).bit_length()} levels"
+                f"--levels {levels}: the images ({size} px) would be padded to "
+                f"{2 ** (levels - 1)} px; expected at most {(4 * size).bit_length()} levels"
             )
-        check_shape(shape.u0, shape.levels, shape.kernel)
+        check_shape(u0, levels, kernel)
         return dataclasses.replace(
             shape,
             data=str(Path(self.data).resolve()),

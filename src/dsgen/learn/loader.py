@@ -55,7 +55,9 @@ def input_statistics(
     output's units, and a few lights seen directly (L ~ 1e5) would set their deviation to ~25
     and hide the image from the network. Constant channels get scale 1."""
     data = ShardDataset(ds, "train", loop=False, shuffle=0, meta=meta)
-    sums, squares, count = 0.0, 0.0, 0
+    sums: torch.Tensor | float = 0.0
+    squares: torch.Tensor | float = 0.0
+    count = 0
     for n, (_, arrays, ref, _) in enumerate(data.samples()):
         if n >= samples:
             break
@@ -65,6 +67,7 @@ def input_statistics(
             sums, squares, count = sums + x.sum(1), squares + (x * x).sum(1), count + x.shape[1]
     if not count:
         raise ValueError(f"'{ds}' has no surface pixels in its train split")
+    assert isinstance(sums, torch.Tensor) and isinstance(squares, torch.Tensor)  # count > 0
     mean = sums / count
     std = (squares / count - mean * mean).clamp_min(0).sqrt()
     std = torch.where(std > 1e-6, std, torch.ones_like(std))
@@ -134,7 +137,8 @@ class ShardDataset(IterableDataset):
         manifest.check_shards(self.ds, meta, (split,))
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
         self.seed, self.loop, self.shuffle, self.crop = seed, loop, shuffle, crop
-        self.cache_bytes, self._cache, self._cached_bytes = cache_mb << 20, {}, 0
+        self.cache_bytes, self._cached_bytes = cache_mb << 20, 0
+        self._cache: dict[int, list] = {}
 
     def samples(self, epoch: int = 0):
         """Decoded (key, arrays, reference, meta) of this worker's share of one pass.

@@ -47,6 +47,9 @@ class Step(nn.Module):
 class DeepShader(nn.Module):
     """(B, C_in, H, W) -> (B, C_out, H, W); any H, W (padded inside to a multiple of 2^(L-1))."""
 
+    in_shift: torch.Tensor
+    in_scale: torch.Tensor
+
     def __init__(self, cin: int, cout: int, u0: int, levels: int, kernel: int, init: str = "he"):
         super().__init__()
         if init not in INITS:
@@ -95,6 +98,7 @@ def _he(m: nn.Module) -> None:
     levels start silent and learn last: the long-range part of the shading."""
     if isinstance(m, nn.Conv2d):
         nn.init.kaiming_normal_(m.weight, a=SLOPE, nonlinearity="leaky_relu")
+        assert m.bias is not None  # every Step's convolution has one
         nn.init.zeros_(m.bias)
 
 

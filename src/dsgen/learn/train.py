@@ -17,6 +17,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import torch
 from torch.utils.data import DataLoader
@@ -38,6 +39,9 @@ from dsgen.progress import Bar
 from dsgen.stopping import Interrupted, Requests
 from dsgen.storage import jsondata, manifest
 from dsgen.storage.shards import atomic_write
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
 
 RUN_KEYS = ("effect", "layout", "data_samples")
 """What config.json and the checkpoint hold beside the TrainConfig fields, so that a run folder
@@ -105,19 +109,30 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
+T = TypeVar("T")
+
+
+def _resolved(value: T | None, name: str) -> T:
+    """A setting that `TrainConfig.resolved` fills in; None here is a config never resolved."""
+    if value is None:
+        raise ValueError(f"TrainConfig.{name} is None: train takes a resolved config")
+    return value
+
+
 def build(cfg: TrainConfig, layout: Layout) -> DeepShader:
     """The network of a resolved config for `layout`."""
-    return DeepShader(
-        layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
-    )
+    u0, levels = _resolved(cfg.u0, "u0"), _resolved(cfg.levels, "levels")
+    kernel = _resolved(cfg.kernel, "kernel")
+    return DeepShader(layout.in_channels, layout.out_channels, u0, levels, kernel, cfg.init)
 
 
 def _optimiser(cfg: TrainConfig, params):
+    lr = _resolved(cfg.lr, "lr")
     if cfg.optimiser == "adadelta":
-        return torch.optim.Adadelta(params, lr=cfg.lr, rho=0.9)
+        return torch.optim.Adadelta(params, lr=lr, rho=0.9)
     if cfg.optimiser == "adam":
-        return torch.optim.Adam(params, lr=cfg.lr)
-    return torch.optim.SGD(params, lr=cfg.lr, momentum=0.9)
+        return torch.optim.Adam(params, lr=lr)
+    return torch.optim.SGD(params, lr=lr, momentum=0.9)
 
 
 def _batches(ds: ShardDataset, cfg: TrainConfig):
@@ -148,15 +163,13 @@ class Log:
             if path.exists():
                 _truncate_rows(path, step)
         self.jsonl = open(run / "metrics.jsonl", "a")
+        self.tb: SummaryWriter | None = None
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # tensorboard is optional
-            SummaryWriter = None
-        self.tb = (
-            SummaryWriter(str(run / "tensorboard"), purge_step=step or None)
-            if SummaryWriter
-            else None
-        )
+            pass
+        else:
+            self.tb = SummaryWriter(str(run / "tensorboard"), purge_step=step or None)
 
     def write(self, row: dict) -> None:
         self.jsonl.write(jsondata.dumps(row) + "\n")
@@ -439,7 +452,8 @@ def restore(
     run = Path(cfg.out)
     torch.manual_seed(cfg.seed)
     model = build(cfg, get_effect(meta["effect"]).layout)
-    model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
+    # 1.7-2x faster convolutions on CPU; Module.to's overloads lack memory_format (torch has it)
+    model.to(device, memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
     if resume and (run / "checkpoint.pt").exists():
@@ -541,7 +555,7 @@ def loop(
     loss_fn = get_loss(cfg.loss)
     batches = _batches(s.train_ds, cfg)
     step = s.step
-    last = {"step": step, "params": parameter_count(s.model)}
+    last: dict[str, Any] = {"step": step, "params": parameter_count(s.model)}
     with (
         Bar("train", cfg.steps, "steps", step, show_progress and rank == 0) as bar,
         Requests() as stop,
@@ -585,6 +599,7 @@ def loop(
                 if stop.name:  # rank 0 saves the checkpoint
                     raise Interrupted(stop.name, f"stopped at step {step} of {cfg.steps}")
                 continue
+            assert log is not None  # rank 0 logs
             if step % 10 == 0 or step == cfg.steps:
                 log.write(last)
             if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):

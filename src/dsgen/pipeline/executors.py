@@ -11,17 +11,24 @@ import os
 import signal
 import time
 import traceback
-from collections.abc import Callable
-from multiprocessing import get_context
+from collections.abc import Callable, Mapping
+from multiprocessing import connection, get_context
 from multiprocessing.connection import Connection
-from multiprocessing.connection import wait as ready
 from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import cast
 
 from dsgen import stopping
 from dsgen.pipeline.plan import Job, Task
 
 EXECUTORS = ("local", "ray")
+
+
+def ready(conns: list[Connection], timeout: float | None = None) -> list[Connection]:
+    """`multiprocessing.connection.wait` on pipes: those of `conns` that are ready (typeshed
+    types its result as any waitable, not as the ones given)."""
+    return cast(list[Connection], connection.wait(conns, timeout))
+
 
 Tick = Callable[[int, bool], None]
 """Called with a number of views just finished, and whether they were kept from a stopped
@@ -48,7 +55,7 @@ def local_renderer(job: Job, variant: str | None, threads: int):
 
 def run_task(
     job: Job, out: str, task: Task, variant: str | None, threads: int, tick: Tick | None = None
-) -> tuple[int, float, str]:
+) -> tuple[int, float, str, int]:
     """Render one task (a process or Ray worker's entry point): (views rendered, render seconds,
     variant, views kept from a stopped run); `tick` hears of each view as it is done."""
     renderer = local_renderer(job, variant, threads)
@@ -163,7 +170,7 @@ def _receive(conn: Connection, process: BaseProcess) -> tuple[str, tuple]:
     return kind, value
 
 
-def _stop(pool: dict[Connection, BaseProcess]) -> None:
+def _stop(pool: Mapping[Connection, BaseProcess]) -> None:
     """SIGTERM every live worker (each closes its shard's temporary, resumable), then read their
     pipes to the end, so that none blocks on a full one, for up to GRACE_S; kill any left."""
     for process in pool.values():

@@ -93,6 +93,8 @@ def plan(cfg: RenderConfig, recipes: list[Recipe]) -> list[Task]:
     for recipe in recipes:
         for split, views in split_views(cfg, recipe).items():
             spp = {"test": cfg.test_spp, "val": cfg.val_spp}.get(split, cfg.spp)
+            if spp is None:  # RenderConfig.resolved fills every spp in
+                raise ValueError("plan takes a resolved RenderConfig")
             for start in range(views.start, views.stop, cfg.shard_size):
                 count = min(cfg.shard_size, views.stop - start)
                 tasks.append(Task(split, recipe.name, start, count, spp))

@@ -38,6 +38,8 @@ class TaskRenderer:
 
     def __init__(self, job: Job, variant: str | None = None):
         cfg = self.cfg = job.cfg
+        if cfg.res is None or cfg.texture_prob is None:  # RenderConfig.resolved fills them in
+            raise ValueError("TaskRenderer takes a resolved RenderConfig")
         self.job = job
         self.variant = backend.variant(variant)
         self.spec = job.spec
@@ -90,6 +92,10 @@ class TaskRenderer:
             scene = self._scenes[name]
             self._recipe_json[name] = recipes.provenance(recipe.name, recipe.path, scene)
         return self._recipe_json[name]
+
+    def _write(self, writer: ShardWriter, sample: Sample) -> None:
+        """Encode a rendered view's buffers and write them (on the encoder thread)."""
+        writer.write(sample.key, sample.members(self.attrs, self.ref))
 
     def render_view(self, task: Task, index: int) -> Sample:
         """View `index` of the task's scene, rendered with the task's spp."""
@@ -153,9 +159,7 @@ class TaskRenderer:
                 sample = self.render_view(task, index)
                 if pending is not None:
                     pending.result()
-                pending = encoder.submit(
-                    lambda s=sample: writer.write(s.key, s.members(self.attrs, self.ref))
-                )
+                pending = encoder.submit(self._write, writer, sample)
                 on_view()
             if pending is not None:
                 pending.result()

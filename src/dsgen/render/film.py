@@ -23,6 +23,13 @@ class ThinLens:
     focus_distance: float
 
 
+def _draw(sampler: Draws | None) -> mi.Point2f:
+    """The sampler's next 2D draw; jittered and lens rays need a sampler."""
+    if sampler is None:
+        raise ValueError("jittered rays and rays through a lens need a sampler")
+    return sampler.next_2d()
+
+
 def sample_rays(
     camera: Camera,
     pixel: mi.UInt32,
@@ -36,14 +43,14 @@ def sample_rays(
     K = camera.K
     fx, fy, cx, cy = (jit.scalar(v) for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
     u, v = mi.Float(pixel % camera.width), mi.Float(pixel // camera.width)
-    offset = sampler.next_2d() if jitter else mi.Point2f(0.5)
+    offset = _draw(sampler) if jitter else mi.Point2f(0.5)
     u, v = u + offset.x, v + offset.y
     d = mi.Vector3f((u - cx) / fx, (v - cy) / fy, 1.0)
     o = mi.Point3f(0.0)
     if lens is not None:
         # Aim at the point of the pinhole ray on the focal plane, from a point on the lens disk.
         focus = d * jit.scalar(lens.focus_distance)
-        disk = mi.warp.square_to_uniform_disk_concentric(sampler.next_2d())
+        disk = mi.warp.square_to_uniform_disk_concentric(_draw(sampler))
         o = mi.Point3f(disk.x, disk.y, 0.0) * jit.scalar(lens.aperture_radius)
         d = focus - o
     R = jit.matrix3(camera.rotation)

@@ -95,17 +95,18 @@ class AssetTextures:
             if o.texture_mode != "asset":
                 index.append(-1)
                 continue
-            if o.texture.sha256 not in seen:
-                seen[o.texture.sha256] = len(self.textures)
+            asset = o.asset_texture()
+            if asset.sha256 not in seen:
+                seen[asset.sha256] = len(self.textures)
                 self.textures.append(
                     mi.Texture2f(
-                        mi.TensorXf(np.ascontiguousarray(o.texture.image, np.float32)),
+                        mi.TensorXf(np.ascontiguousarray(asset.image, np.float32)),
                         use_accel=False,
                         filter_mode=dr.FilterMode.Linear,
                         wrap_mode=dr.WrapMode.Repeat,
                     )
                 )
-            index.append(seen[o.texture.sha256])
+            index.append(seen[asset.sha256])
         self.index = mi.Int32(np.array(index, np.int32))
 
     def apply(self, obj: mi.UInt32, uv: mi.Point2f, rdiff: mi.Color3f, active: mi.Bool):

@@ -5,6 +5,8 @@ the same kernels."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -13,7 +15,7 @@ from dsgen.camera import OPENCV_TO_MITSUBA, Camera
 from dsgen.render.bsdf import PhongBSDF
 from dsgen.render.materials import MaterialAt, SurfaceMaterial
 
-NEUTRAL = {"rspec": (0.0, 0.0, 0.0), "rgloss": 1.0, "rscatt": (0.01, 0.01, 0.01)}
+NEUTRAL: dict[str, Any] = {"rspec": (0.0, 0.0, 0.0), "rgloss": 1.0, "rscatt": (0.01, 0.01, 0.01)}
 """Rspec, Rgloss and Rscatt of a BSDF that is not `dsgen_phong` (its Rdiff is its own diffuse
 reflectance): no specular lobe, the recipes' default mean free path."""
 

@@ -13,7 +13,7 @@ import numpy as np
 import trimesh
 
 from dsgen.scene import normals as smoothing
-from dsgen.scene.model import AssetTexture, Material, SceneError, SceneObject
+from dsgen.scene.model import AssetTexture, Material, SceneError, SceneObject, triple
 from dsgen.scene.textures import srgb_to_linear
 
 TRIMESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
@@ -69,9 +69,7 @@ def conserving(rdiff, rspec, rgloss: float) -> Material:
     rdiff, rspec = np.clip(np.asarray(rdiff, float), 0, 1), np.clip(np.asarray(rspec, float), 0, 1)
     scale = np.minimum(1.0, 1.0 / np.maximum(rdiff + rspec, 1e-12))
     rdiff, rspec = rdiff * scale, rspec * scale
-    return Material(
-        tuple(float(x) for x in rdiff), tuple(float(x) for x in rspec), float(max(rgloss, 0.0))
-    )
+    return Material(triple(rdiff), triple(rspec), float(max(rgloss, 0.0)))
 
 
 def phong_of_pbr(base, metallic: float, roughness: float) -> Material:
@@ -157,7 +155,8 @@ def _part(
             image = m.image
             if image is not None:  # map_Kd is the colour: Blender's importer ignores Kd then
                 untextured = material.rdiff
-                material = dataclasses.replace(material, rdiff=tuple(1 - c for c in material.rspec))
+                rdiff = triple(1 - c for c in material.rspec)
+                material = dataclasses.replace(material, rdiff=rdiff)
         else:
             image = None
         if image is not None:
@@ -174,6 +173,8 @@ def finish(part: Part, how: Import, where: str) -> SceneObject:
         f, n, source = smoothing.smooth(v, f, how.crease)
         v, uv = v[source], None if uv is None else uv[source]
     else:
+        if n is None:  # "file" without the file's normals is flat, above
+            raise SceneError(f"{where}: normals must be one of {NORMAL_MODES}, got {how.normals!r}")
         length = np.linalg.norm(n, axis=1, keepdims=True)
         if not np.all(length > 0) or not np.all(np.isfinite(n)):
             raise SceneError(f"{where}: mesh {part.name!r} has zero or non-finite vertex normals")
@@ -243,8 +244,9 @@ def load_file(path: Path, how: Import = Import()) -> list[SceneObject]:
 def _load_trimesh(path: Path) -> list[Part]:
     try:
         loaded = trimesh.load(path, force="scene", process=False)
+        assert isinstance(loaded, trimesh.Scene)  # force="scene"
         maps = _mtl_maps(path)
-        parts = []
+        parts: list[Part] = []
         for node in loaded.graph.nodes_geometry:
             transform, geom_name = loaded.graph[node]
             geom = loaded.geometry[geom_name]
@@ -271,7 +273,7 @@ def _load_mitsuba_xml(path: Path) -> list[Part]:
         scene = mi.load_file(str(path))
     except Exception as e:  # Mitsuba reports XML errors as RuntimeError with a long message
         raise SceneError(f"cannot read mesh '{path}': {str(e).splitlines()[0]}") from None
-    parts = []
+    parts: list[Part] = []
     for shape in scene.shapes():
         if not shape.is_mesh():
             continue

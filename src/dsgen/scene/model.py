@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,6 +11,12 @@ import numpy as np
 
 class SceneError(ValueError):
     """A recipe or mesh that cannot become a scene; the message names the bad value."""
+
+
+def triple(values: Iterable[float]) -> tuple[float, float, float]:
+    """Three floats (a colour, a point) from three numbers: a sequence, an array, a generator."""
+    x, y, z = values
+    return float(x), float(y), float(z)
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,12 @@ class SceneObject:
     texture: AssetTexture | None = None
     texture_mode: str = "random"
     """One of TEXTURE_MODES; "asset" needs `uv` and `texture`."""
+
+    def asset_texture(self) -> AssetTexture:
+        """The texture of an object with texture_mode "asset" (which needs one)."""
+        if self.texture is None:
+            raise SceneError(f'object {self.name!r} has texture = "asset" but no texture')
+        return self.texture
 
     def moved(self, vertices: np.ndarray, normals: np.ndarray | None) -> SceneObject:
         """This object with new vertex positions and normals (an axis change)."""

@@ -11,6 +11,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from dsgen.scene.model import (
     Scene,
     SceneError,
     SceneObject,
+    triple,
 )
 from dsgen.scene.normals import CREASE_DEG
 from dsgen.seeds import scene_key
@@ -78,7 +80,7 @@ def _vec3(value, what: str) -> tuple[float, float, float]:
     a = np.asarray(value, dtype=float) if isinstance(value, list) else None
     if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
         raise SceneError(f"{what} must be a list of 3 finite numbers, got {value!r}")
-    return tuple(float(x) for x in a)
+    return triple(a)
 
 
 def _material(d: dict, where: str) -> Material:
@@ -210,9 +212,9 @@ def provenance(name: str, path: Path, scene: Scene | None = None) -> dict:
     except ValueError:
         shown = path.as_posix()
     digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
-    out = {"name": name, "path": shown, "sha256": digest}
+    out: dict[str, Any] = {"name": name, "path": shown, "sha256": digest}
     textures = {
-        o.name: {"file": Path(o.texture.path).name, "sha256": o.texture.sha256}
+        o.name: {"file": Path(o.asset_texture().path).name, "sha256": o.asset_texture().sha256}
         for o in (scene.objects if scene else [])
         if o.texture_mode == "asset"
     }

@@ -5,6 +5,7 @@ Textures are linear RGB in [0, 1], all resized to one square size so the rendere
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ def _value_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
 
 def _fbm(rng: np.random.Generator, size: int) -> np.ndarray:
     out = sum(_value_noise(rng, size, 4 * 2**k) * 0.5**k for k in range(5))
+    assert isinstance(out, np.ndarray)  # a sum of 5 arrays, never sum's start 0
     return (out - out.min()) / (np.ptp(out) + 1e-9)
 
 
@@ -90,7 +92,7 @@ def load_folder(folder: Path, size: int = SIZE) -> np.ndarray:
     return out
 
 
-def pool(folders: list[Path] = (), procedural: int = 28) -> np.ndarray:
+def pool(folders: Sequence[Path] = (), procedural: int = 28) -> np.ndarray:
     """The texture pool: `procedural` generated textures followed by each folder's images."""
     parts = [procedural_pool(procedural)] if procedural else []
     parts += [load_folder(f) for f in folders]

@@ -86,7 +86,7 @@ def write(
                     "damaged; delete it and render again"
                 )
             digest = sha256(path)
-            if rel in (recorded or {}) and recorded[rel] != digest:
+            if recorded is not None and rel in recorded and recorded[rel] != digest:
                 raise DamagedShard(
                     f"shard '{path}' differs from the sha256 {MANIFEST} recorded: damaged; "
                     "delete it and render again (nothing was rewritten)"

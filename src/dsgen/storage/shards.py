@@ -166,15 +166,18 @@ def durable_replace(tmp: Path, path: Path) -> None:
 
 def _by_key(members: Iterator[tuple[str, bytes]]) -> Iterator[tuple[str, dict[str, bytes]]]:
     """(key, {ext: bytes}) per sample from tar members (name, bytes) in the order written."""
-    key, sample = None, {}
+    key: str | None = None
+    sample: dict[str, bytes] = {}
     for name, data in members:
         k, _, ext = name.partition(".")
         if k != key and sample:
+            assert key is not None  # set with the sample's first member
             yield key, sample
             sample = {}
         key = k
         sample[ext] = data
     if sample:
+        assert key is not None
         yield key, sample
 
 

@@ -163,9 +163,9 @@ def fxaa(L: torch.Tensor, p: FXAAParams) -> torch.Tensor:
     offset = torch.maximum(offset, subpix)
 
     # The bilinear fetch at the offset position is a lerp towards the pixel across the edge.
-    c = _neighbours(L)
+    nb = _neighbours(L)
     other = torch.where(
-        horz, torch.where(side_neg, c["N"], c["S"]), torch.where(side_neg, c["W"], c["E"])
+        horz, torch.where(side_neg, nb["N"], nb["S"]), torch.where(side_neg, nb["W"], nb["E"])
     )
     blended = L + offset * (other - L)
     return torch.where(active, blended, L)

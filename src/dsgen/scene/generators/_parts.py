@@ -6,14 +6,14 @@ list of parts into one named, cleaned object, which is what the generators hand 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import trimesh
 from trimesh import transformations as tf
 
 Vec2 = tuple[float, float]
-Vec3 = Sequence[float]
+Vec3 = Sequence[float] | np.ndarray
 Hole = tuple[float, float, float, float]
 """A wall opening: (offset of its centre from the wall's midpoint, width, bottom, top)."""
 
@@ -32,9 +32,16 @@ def finish(mesh: trimesh.Trimesh, name: str) -> trimesh.Trimesh:
     return mesh
 
 
+def concatenate(meshes: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """`trimesh.util.concatenate` of meshes, which is a mesh (trimesh types it as a Geometry)."""
+    mesh = trimesh.util.concatenate(meshes)
+    assert isinstance(mesh, trimesh.Trimesh)
+    return mesh
+
+
 def merge(parts: Sequence[trimesh.Trimesh], name: str) -> trimesh.Trimesh:
     """Concatenate the parts of one object (one material) into a single named mesh."""
-    return finish(trimesh.util.concatenate(list(parts)), name)
+    return finish(concatenate(list(parts)), name)
 
 
 def label(prefix: str, index: int) -> str:
@@ -232,7 +239,7 @@ def ground_slab(
 
 def scatter(
     rng: np.random.Generator,
-    radii: Sequence[float],
+    radii: Sequence[float] | np.ndarray,
     half: Vec2,
     gap: float = 0.0,
     occupied: Sequence[tuple[float, float, float]] = (),
@@ -305,7 +312,7 @@ def enclosure(
     half_z: float,
     height: float,
     thickness: float,
-    holes: dict[str, Sequence[Hole]],
+    holes: Mapping[str, Sequence[Hole]],
 ) -> list[trimesh.Trimesh]:
     """Four walls just outside the rectangle |x| <= half_x, |z| <= half_z, one object each.
 
@@ -388,7 +395,7 @@ def column(
         (0.0, y1),
     ]
     parts.append(lathe(profile, (x, y, z), sections))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def chair(pos: Vec3, angle: float, seat: float = 0.46) -> trimesh.Trimesh:
@@ -426,7 +433,7 @@ def lamp_post(pos: Vec3, height: float, angle: float = 0.0) -> trimesh.Trimesh:
         angle,
     )
     head = placed(box((0.5, 0.15, 0.25), (0.95, height - 0.2, 0.0)), (x, y, z), angle)
-    return trimesh.util.concatenate(
+    return concatenate(
         [
             frustum(0.16, 0.12, 0.5, (x, y, z), 12),
             frustum(0.08, 0.05, height, (x, y, z), 12),

@@ -7,6 +7,7 @@ import trimesh
 
 from ._parts import (
     chair,
+    concatenate,
     ellipsoid,
     finish,
     ground_slab,
@@ -115,7 +116,7 @@ def _setting(
     cup = lathe(CUP, cup_pos, 16)
     handle = trimesh.creation.torus(0.025, 0.006, 12, 6)
     handle.apply_translation(cup_pos + (0.04, 0.05, 0))
-    meshes.append(finish(trimesh.util.concatenate([cup, handle]), name("cup")))
+    meshes.append(finish(concatenate([cup, handle]), name("cup")))
     if rng.random() < 0.6:
         meshes.append(finish(_fruit(rng, pos + (0, 0.013, 0)), name("fruit")))
     return meshes
@@ -153,7 +154,7 @@ def _buffet(
     x, z = rng.uniform(-half_x + 1.5, half_x - 1.5), half_z - 0.45
     meshes = [finish(table((x, 0.0, z), width, 0.6, 0.9), name("table"))]
     stack = [lathe(PLATE, (x - width / 2 + 0.25, 0.9 + 0.014 * k, z), 20) for k in range(8)]
-    meshes.append(finish(trimesh.util.concatenate(stack), name("plates")))
+    meshes.append(finish(concatenate(stack), name("plates")))
     for cx in np.linspace(x - width / 2 + 0.6, x + width / 2 - 0.2, 3):
         meshes += _bowl_of_fruit(rng, np.array([cx, 0.9, z]), name)
     return meshes

@@ -7,6 +7,7 @@ import trimesh
 
 from ._parts import (
     Heightfield,
+    concatenate,
     cylinder_between,
     displaced_sphere,
     finish,
@@ -29,7 +30,7 @@ def _conifer(
         base = height * (0.25 + 0.6 * k / tiers)
         radius = crown * (1.0 - 0.6 * k / tiers)
         cones.append(frustum(radius, 0.0, height - base, (x, y + base, z), 14))
-    return trunk, trimesh.util.concatenate(cones)
+    return trunk, concatenate(cones)
 
 
 def _broadleaf(
@@ -44,7 +45,7 @@ def _broadleaf(
         blob = displaced_sphere(rng, radii, 0.2, 2)
         offset = rng.uniform(-0.5, 0.5, 3) * crown * [1.0, 0.5, 1.0]
         blobs.append(blob.apply_translation((x, y + clear + crown * 0.8, z) + offset))
-    return trunk, trimesh.util.concatenate(blobs)
+    return trunk, concatenate(blobs)
 
 
 def _trees(rng: np.random.Generator, terrain: Heightfield, half: float) -> list[trimesh.Trimesh]:

@@ -8,6 +8,7 @@ import trimesh
 from ._parts import (
     box,
     boxes,
+    concatenate,
     ellipsoid,
     finish,
     frustum,
@@ -36,7 +37,7 @@ def _fountain(radius: float) -> list[trimesh.Trimesh]:
         lathe([(r * s, y * s) for r, y in bowl], (0.0, 1.6 * s, 0.0), 32),
         lathe([(r * s, y * s) for r, y in finial], (0.0, 1.75 * s, 0.0), 16),
     ]
-    return [finish(basin, "fountain_basin"), finish(trimesh.util.concatenate(parts), "fountain")]
+    return [finish(basin, "fountain_basin"), finish(concatenate(parts), "fountain")]
 
 
 def _paths(half: float, width: float, plaza: float) -> list[trimesh.Trimesh]:
@@ -52,7 +53,7 @@ def _paths(half: float, width: float, plaza: float) -> list[trimesh.Trimesh]:
             lo += [(a, 0, min(e, e + side * 0.08)), (min(e, e + side * 0.08), 0, a)]
             hi += [(b, 0.08, max(e, e + side * 0.08)), (max(e, e + side * 0.08), 0.08, b)]
     return [
-        finish(trimesh.util.concatenate([gravel, plaza_disc]), "path"),
+        finish(concatenate([gravel, plaza_disc]), "path"),
         finish(boxes(np.array(lo), np.array(hi)), "path_edging"),
     ]
 
@@ -77,7 +78,7 @@ def _parterre(
         superellipsoid((sx, height, sz), (cx, height / 2 - 0.05, cz), 0.3)
         for (cx, cz), (sx, sz) in segments
     ]
-    meshes = [finish(trimesh.util.concatenate(hedges), label("hedge", index))]
+    meshes = [finish(concatenate(hedges), label("hedge", index))]
     bed = size - 2 * thick - 1.6
     if bed > 0.5:
         centre = (x0 + size / 2, 0.0, z0 + size / 2)
@@ -88,7 +89,7 @@ def _parterre(
             for sx in (-1, 1)
             for sz in (-1, 1)
         ]
-        meshes.append(finish(trimesh.util.concatenate(balls), label("topiary", index)))
+        meshes.append(finish(concatenate(balls), label("topiary", index)))
     return meshes
 
 
@@ -104,7 +105,7 @@ def _boundary(rng: np.random.Generator, half: float, gap: float) -> trimesh.Trim
             along, across = end * middle, side * edge
             parts.append(superellipsoid((length, height, thick), (along, height / 2, across), 0.3))
             parts.append(superellipsoid((thick, height, length), (across, height / 2, along), 0.3))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _tree(rng: np.random.Generator, x: float, z: float) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:

@@ -10,6 +10,7 @@ from ._parts import (
     arch_wall,
     box,
     boxes,
+    concatenate,
     cylinder,
     finish,
     ground_slab,
@@ -36,7 +37,7 @@ def _pillar(x: float, z: float, side: float, height: float) -> trimesh.Trimesh:
     for dx, dz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
         pos = (x + dx * side / 2, 0.4, z + dz * side / 2)
         parts.append(cylinder(shaft, height - 0.7, pos, 12))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _arcade(x: float, bay: float, bays: int, side: float, height: float) -> trimesh.Trimesh:
@@ -45,7 +46,7 @@ def _arcade(x: float, bay: float, bays: int, side: float, height: float) -> trim
     arches = [arch_wall(radius, bay / 2, radius + 0.8, 0.8 * side, 10) for _ in range(bays)]
     for i, arch in enumerate(arches):
         placed(arch, (x, height, (i + 0.5) * bay), np.pi / 2)
-    return trimesh.util.concatenate(arches)
+    return concatenate(arches)
 
 
 def _pews(rng: np.random.Generator, half_w: float, z0: float, z1: float) -> list[trimesh.Trimesh]:

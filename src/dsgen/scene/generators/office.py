@@ -11,6 +11,7 @@ import trimesh
 from ._parts import (
     box,
     boxes,
+    concatenate,
     cylinder,
     displaced_sphere,
     enclosure,
@@ -51,7 +52,7 @@ def _monitor(rng: np.random.Generator) -> trimesh.Trimesh:
         box((width, width * 0.6, 0.03), (0.0, DESK_H + 0.12, 0.12)),
         box((0.45, 0.02, 0.15), (0.0, DESK_H, -0.15)),
     ]
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _swivel_chair(rng: np.random.Generator) -> trimesh.Trimesh:
@@ -67,7 +68,7 @@ def _swivel_chair(rng: np.random.Generator) -> trimesh.Trimesh:
     parts.append(box((0.48, 0.08, 0.46), (0.0, seat_h - 0.05, 0.0)))
     parts.append(box((0.06, 0.35, 0.04), (0.0, seat_h, -0.22)))
     parts.append(box((0.46, 0.5, 0.07), (0.0, seat_h + 0.18, -0.26)))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _workstation(
@@ -111,7 +112,7 @@ def _cabinets(rng: np.random.Generator, half_x: float, half_z: float) -> list[tr
         for d in range(drawers):
             y = 0.05 + d * (height - 0.1) / drawers
             parts.append(box((0.74, (height - 0.1) / drawers - 0.03, 0.02), (x, y, z - 0.31)))
-        meshes.append(finish(trimesh.util.concatenate(parts), label("cabinet", i)))
+        meshes.append(finish(concatenate(parts), label("cabinet", i)))
         x += 0.82
     return meshes
 
@@ -123,7 +124,7 @@ def _meeting(rng: np.random.Generator, x: float, z: float) -> list[trimesh.Trime
     for sx in (-1, 1):
         parts.append(box((0.12, 0.7, depth * 0.6), (x + sx * length / 3, 0.0, z)))
         parts.append(box((0.5, 0.03, depth * 0.7), (x + sx * length / 3, 0.0, z)))
-    meshes = [finish(trimesh.util.concatenate(parts), "meeting_table")]
+    meshes = [finish(concatenate(parts), "meeting_table")]
     seats = [
         (dx, sz * (depth / 2 + 0.35), 0.0 if sz < 0 else np.pi)
         for dx in (-0.6, 0.6)

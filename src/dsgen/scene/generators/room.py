@@ -9,6 +9,7 @@ from ._parts import (
     box,
     boxes,
     chair,
+    concatenate,
     enclosure,
     finish,
     ground_slab,
@@ -66,8 +67,8 @@ def _sofa(x: float, z: float, angle: float, length: float) -> list[trimesh.Trime
         cushions.append(superellipsoid((width - 0.02, 0.18, 0.62), (cx, 0.49, 0.1), 0.35))
         cushions.append(superellipsoid((width - 0.02, 0.45, 0.16), (cx, 0.7, -0.15), 0.35))
     return [
-        finish(placed(trimesh.util.concatenate(frame), (x, 0.0, z), angle), "sofa"),
-        finish(placed(trimesh.util.concatenate(cushions), (x, 0.0, z), angle), "cushions"),
+        finish(placed(concatenate(frame), (x, 0.0, z), angle), "sofa"),
+        finish(placed(concatenate(cushions), (x, 0.0, z), angle), "cushions"),
     ]
 
 
@@ -95,7 +96,8 @@ def _shelf(rng: np.random.Generator, x: float, z: float, angle: float) -> list[t
 
 def _books(rng: np.random.Generator, width: float, space: float, depth: float) -> trimesh.Trimesh:
     """A row of books of random thickness and height, with gaps, standing along local x."""
-    lo, hi = [], []
+    lo: list[tuple[float, float, float]] = []
+    hi: list[tuple[float, float, float]] = []
     u = -width / 2
     while u < width / 2 - 0.05:
         thick = rng.uniform(0.02, 0.06)

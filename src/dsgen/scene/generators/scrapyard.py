@@ -8,6 +8,7 @@ import trimesh
 from ._parts import (
     SmoothNoise,
     boxes,
+    concatenate,
     cylinder_between,
     finish,
     ground_slab,
@@ -82,7 +83,7 @@ def _tyre_stack(rng: np.random.Generator, x: float, z: float) -> trimesh.Trimesh
         tyre = trimesh.creation.torus(major, minor, 24, 10).apply_transform(flat)
         offset = rng.uniform(-0.05, 0.05, 2)
         tyres.append(tyre.apply_translation((x + offset[0], minor * (1 + 2 * k), z + offset[1])))
-    return trimesh.util.concatenate(tyres)
+    return concatenate(tyres)
 
 
 def _leaning_tyre(rng: np.random.Generator, x: float, z: float) -> trimesh.Trimesh:
@@ -131,7 +132,7 @@ def _fence(half_x: float, half_z: float, gate: float) -> list[trimesh.Trimesh]:
                 lo.append((x0 - 0.01 + depth, 0.1, z0 + a))
                 hi.append((x0 + 0.01 + depth, 2.1, z0 + b))
     sheets = boxes(np.array(lo), np.array(hi))
-    return [finish(trimesh.util.concatenate(posts), "fence_posts"), finish(sheets, "fence_sheets")]
+    return [finish(concatenate(posts), "fence_posts"), finish(sheets, "fence_sheets")]
 
 
 def build(rng: np.random.Generator) -> list[trimesh.Trimesh]:

@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ._parts import Hole, box, boxes, finish, ground_slab, label, lamp_post, panel, placed
+from ._parts import (
+    Hole,
+    box,
+    boxes,
+    concatenate,
+    finish,
+    ground_slab,
+    label,
+    lamp_post,
+    panel,
+    placed,
+)
 
 KERB = 0.15
 
@@ -42,14 +53,14 @@ def _building(rng: np.random.Generator, width: float) -> trimesh.Trimesh:
     ]
     if rng.random() < 0.5:
         parts.append(box((width, 0.25, 0.5), (width / 2, storey + 0.1, 0.2)))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _row(
     rng: np.random.Generator, half_len: float, z: float, north: bool, first: int
 ) -> list[trimesh.Trimesh]:
     """Buildings along one side of the street, lots of random width with occasional alleys."""
-    meshes = []
+    meshes: list[trimesh.Trimesh] = []
     x = -half_len
     while x < half_len - 5.0:
         width = min(rng.uniform(6.0, 12.0), half_len - x)

@@ -8,6 +8,7 @@ import trimesh
 from ._parts import (
     box,
     column,
+    concatenate,
     cylinder_between,
     finish,
     ground_slab,
@@ -26,7 +27,7 @@ def _platform(half_x: float, half_z: float, steps: int, rise: float) -> trimesh.
         grow = (steps - 1 - k) * tread
         size = (2 * (half_x + grow), rise, 2 * (half_z + grow))
         parts.append(box(size, (0.0, k * rise, 0.0)))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _peristasis(front: int, side: int, pitch: float) -> np.ndarray:
@@ -46,7 +47,7 @@ def _entablature(half_x: float, half_z: float, y: float, depth: float) -> trimes
             parts.append(box((2 * hx + w, h, w), (0.0, y + y0, sz * hz)))
         for sx in (-1, 1):
             parts.append(box((w, h, 2 * hz - w), (sx * hx, y + y0, 0.0)))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _roof(half_x: float, half_z: float, y: float, rise: float) -> list[trimesh.Trimesh]:
@@ -63,7 +64,7 @@ def _roof(half_x: float, half_z: float, y: float, rise: float) -> list[trimesh.T
                 for iz, z in enumerate((-half_z - 0.4, half_z + 0.4)):
                     corners[ix, iy, iz] = (x, y + drop + t, z)
         slabs.append(hexahedra(corners[None]))
-    return [finish(gable, "pediment"), finish(trimesh.util.concatenate(slabs), "roof")]
+    return [finish(gable, "pediment"), finish(concatenate(slabs), "roof")]
 
 
 def _cella(half_x: float, half_z: float, height: float, base: float) -> list[trimesh.Trimesh]:

@@ -11,6 +11,7 @@ import trimesh
 from ._parts import (
     box,
     boxes,
+    concatenate,
     cylinder_between,
     finish,
     ground_slab,
@@ -42,7 +43,7 @@ def _wheels(length: float, width: float, radius: float, axles: int) -> trimesh.T
         for sx in (-1, 1):
             x0 = sx * (width / 2 - 0.22)
             parts.append(cylinder_between((x0, radius, z), (x0 + sx * 0.22, radius, z), radius, 18))
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 CABINS = {
@@ -76,7 +77,7 @@ def _vehicle(rng: np.random.Generator) -> tuple[trimesh.Trimesh, trimesh.Trimesh
         cabin = _cabin(length * frac, width, height * rng.uniform(0.9, 1.1), slope)
         parts.append(cabin.apply_translation((0.0, top, shift * length)))
     wheels = _wheels(length, width + 0.04, radius, 2 if cabin_dims else 3)
-    return trimesh.util.concatenate(parts), wheels
+    return concatenate(parts), wheels
 
 
 def _double_row(

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import numpy as np
 import trimesh
 
-from ._parts import box, boxes, enclosure, finish, ground_slab, label
+from ._parts import box, boxes, concatenate, enclosure, finish, ground_slab, label
 
 UNIT, RACK_D, AISLE = 2.7, 1.1, 3.0
 
@@ -47,7 +47,7 @@ def _goods(
             kind, shape = "box", box(size, pos, rng.uniform(-0.08, 0.08))
             if rng.random() < 0.3 and size[1] < room / 2:
                 top = box(size * 0.8, (pos[0], y + size[1], pos[2]), rng.uniform(-0.2, 0.2))
-                shape = trimesh.util.concatenate([shape, top])
+                shape = concatenate([shape, top])
         else:
             kind, shape = "crate", _crate(size, pos)
         meshes.append(finish(shape, label(kind, next(names))))
@@ -67,7 +67,7 @@ def _crate(size: np.ndarray, pos: tuple) -> trimesh.Trimesh:
             parts.append(
                 box((0.08, sy, 0.08), (x + dx * (sx / 2 - 0.04), y, z + dz * (sz / 2 - 0.04)))
             )
-    return trimesh.util.concatenate(parts)
+    return concatenate(parts)
 
 
 def _rack_row(
@@ -106,7 +106,7 @@ def _pallets(
         if rng.random() < 0.5:
             continue
         deck = [box((1.2, 0.1, 0.8), (x, 0.0, z)), box((1.2, 0.03, 0.8), (x, 0.11, z))]
-        meshes.append(finish(trimesh.util.concatenate(deck), label("pallet", next(names))))
+        meshes.append(finish(concatenate(deck), label("pallet", next(names))))
         load = box((1.1, rng.uniform(0.4, 1.4), 0.75), (x, 0.14, z), rng.uniform(-0.1, 0.1))
         meshes.append(finish(load, label("box", next(names))))
     return meshes
