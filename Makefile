@@ -68,12 +68,13 @@ bench: setup
 		&& ../$(PY) bench_blender.py && ../$(PY) bench_versions.py && ../$(PY) bench_sampler.py \
 		&& ../$(PY) bench_threads.py
 
-# ruff check and format check.
+# ruff check and format check; mypy on src/dsgen (settings: [tool.mypy] in pyproject.toml).
 lint: setup
 	.venv/bin/ruff check src tests bench scripts
 	.venv/bin/ruff format --check src tests bench scripts
+	.venv/bin/mypy
 
 # Remove the virtual environment, demo data and caches.
 clean:
-	rm -rf .venv data .pytest_cache
+	rm -rf .venv data .pytest_cache .mypy_cache
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
