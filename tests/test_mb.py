@@ -96,3 +96,9 @@ def test_streak_has_the_length_and_direction_of_f(mi, seed):
     assert abs(measured - length) < 0.1 * length, (measured, length)
     # Across F only the point-sampled square's own outline wobbles as it slides.
     assert abs(spread(out.reference, across) - spread(sharp, across)) < 0.05 * grown_along
+
+
+@pytest.mark.parametrize("moving", [Range(-0.5, 0.5), Range(0.2, 1.5), Range(-2, 3)])
+def test_a_moving_share_outside_0_1_is_refused(moving):
+    with pytest.raises(ValueError, match="moving must be a share in"):
+        MBParams(moving=moving)

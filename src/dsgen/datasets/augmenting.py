@@ -69,7 +69,7 @@ def augment_dataset(
             "would mirror the scene but not the map; pass --allow-env-flips to flip anyway"
         )
     in_place = out is None or Path(out).resolve() == ds.resolve()
-    out = ds if in_place else Path(out)
+    out = ds if in_place or out is None else Path(out)
     done = meta.augmentation
     if in_place and done and done.transforms != tuple(transforms):
         raise ValueError(f"'{ds}' is already augmented with {list(done.transforms)}")

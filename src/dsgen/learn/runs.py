@@ -11,6 +11,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 import torch
 
@@ -20,6 +21,9 @@ from dsgen.learn.config import LEGACY, RENAMED, TrainConfig
 from dsgen.learn.model import DeepShader
 from dsgen.storage import jsondata, manifest
 from dsgen.storage.shards import atomic_write
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
 
 CONFIG = "config.json"
 """The run's resolved recipe, its data set's path relative to the run."""
@@ -54,11 +58,21 @@ def stored(cfg: TrainConfig, run: Path) -> dict:
     return {**dataclasses.asdict(cfg), "data": jsondata.relative(cfg.data, run)}
 
 
+T = TypeVar("T")
+
+
+def resolved(value: T | None, name: str) -> T:
+    """A setting that `TrainConfig.resolved` fills in; None here is a config never resolved."""
+    if value is None:
+        raise ValueError(f"TrainConfig.{name} is None: train takes a resolved config")
+    return value
+
+
 def build(cfg: TrainConfig, layout: Layout) -> DeepShader:
     """The network of a resolved config for `layout`."""
-    return DeepShader(
-        layout.in_channels, layout.out_channels, cfg.u0, cfg.levels, cfg.kernel, cfg.init
-    )
+    u0, levels = resolved(cfg.u0, "u0"), resolved(cfg.levels, "levels")
+    kernel = resolved(cfg.kernel, "kernel")
+    return DeepShader(layout.in_channels, layout.out_channels, u0, levels, kernel, cfg.init)
 
 
 METRICS, METRICS_CSV, TENSORBOARD = "metrics.jsonl", "metrics.csv", "tensorboard"
@@ -81,15 +95,13 @@ class Log:
             if path.exists():
                 _truncate_rows(path, step)
         self.jsonl = open(run / METRICS, "a")
+        self.tb: SummaryWriter | None = None
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # tensorboard is optional
-            SummaryWriter = None
-        self.tb = (
-            SummaryWriter(str(run / TENSORBOARD), purge_step=step or None)
-            if SummaryWriter
-            else None
-        )
+            pass
+        else:
+            self.tb = SummaryWriter(str(run / TENSORBOARD), purge_step=step or None)
 
     def write(self, row: dict) -> None:
         self.jsonl.write(jsondata.dumps(row) + "\n")

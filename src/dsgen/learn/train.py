@@ -15,6 +15,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch.utils.data import DataLoader
@@ -38,6 +39,7 @@ from dsgen.learn.runs import (
     check_effect,
     load_checkpoint,
     load_weights,
+    resolved,
     run_info,
     save_checkpoint,
     saved_config,
@@ -88,11 +90,12 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
 
 
 def _optimiser(cfg: TrainConfig, params):
+    lr = resolved(cfg.lr, "lr")
     if cfg.optimiser == "adadelta":
-        return torch.optim.Adadelta(params, lr=cfg.lr, rho=0.9)
+        return torch.optim.Adadelta(params, lr=lr, rho=0.9)
     if cfg.optimiser == "adam":
-        return torch.optim.Adam(params, lr=cfg.lr)
-    return torch.optim.SGD(params, lr=cfg.lr, momentum=0.9)
+        return torch.optim.Adam(params, lr=lr)
+    return torch.optim.SGD(params, lr=lr, momentum=0.9)
 
 
 def _batches(ds: ShardDataset, cfg: TrainConfig):
@@ -199,7 +202,8 @@ def restore(
     run = Path(cfg.out)
     torch.manual_seed(cfg.seed)
     model = build(cfg, get_effect(meta.effect).layout)
-    model.to(device, memory_format=torch.channels_last)  # 1.7-2x faster convolutions on CPU
+    # 1.7-2x faster convolutions on CPU; Module.to's overloads lack memory_format (torch has it)
+    model.to(device, memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimiser = _optimiser(cfg, model.parameters())
     step, before_s = 0, 0.0
     if resume and (run / LAST).exists():
@@ -303,7 +307,7 @@ def loop(
     loss_fn = get_loss(cfg.loss)
     batches = _batches(s.train_ds, cfg)
     step = s.step
-    last = {"step": step, "params": parameter_count(s.model)}
+    last: dict[str, Any] = {"step": step, "params": parameter_count(s.model)}
     with (
         Bar("train", cfg.steps, "steps", step, show_progress and rank == 0) as bar,
         Requests() as stop,
@@ -347,6 +351,7 @@ def loop(
                 if stop.name:  # rank 0 saves the checkpoint
                     raise Interrupted(stop.name, f"stopped at step {step} of {cfg.steps}")
                 continue
+            assert log is not None  # rank 0 logs
             if step % 10 == 0 or step == cfg.steps:
                 log.write(last)
             if s.val_ds and (step % cfg.val_every == 0 or step == cfg.steps):

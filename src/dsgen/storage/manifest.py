@@ -313,7 +313,7 @@ def write(
             missing.append(rel)
     manifest = Manifest(
         effect=config["effect"],
-        resolution=tuple(config.get("resolution") or [config["res"], config["res"]]),  # type: ignore[arg-type]
+        resolution=tuple(config.get("resolution") or [config["res"], config["res"]]),
         spp={
             "train": config["spp"],
             "val": config.get("val_spp", config["spp"]),

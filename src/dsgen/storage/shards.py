@@ -166,22 +166,33 @@ def durable_replace(tmp: Path, path: Path) -> None:
 
 def _by_key(members: Iterator[tuple[str, bytes]]) -> Iterator[tuple[str, dict[str, bytes]]]:
     """(key, {ext: bytes}) per sample from tar members (name, bytes) in the order written."""
-    key, sample = None, {}
+    key: str | None = None
+    sample: dict[str, bytes] = {}
     for name, data in members:
         k, _, ext = name.partition(".")
         if k != key and sample:
+            assert key is not None  # set with the sample's first member
             yield key, sample
             sample = {}
         key = k
         sample[ext] = data
     if sample:
+        assert key is not None
         yield key, sample
+
+
+def _read(tar: tarfile.TarFile, info: tarfile.TarInfo) -> bytes:
+    """A member's bytes; one that is no file (a directory: no shard holds one) is damage."""
+    f = tar.extractfile(info)
+    if f is None:
+        raise tarfile.ReadError(f"member '{info.name}' is not a file")
+    return f.read()
 
 
 def _members(path: Path) -> Iterator[tuple[str, bytes]]:
     with tarfile.open(path, "r") as tar:
         for info in tar:
-            yield info.name, tar.extractfile(info).read()
+            yield info.name, _read(tar, info)
 
 
 def read_samples(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
@@ -199,7 +210,7 @@ def _whole_members(path: Path) -> Iterator[tuple[str, bytes]]:
     try:
         with tarfile.open(path, "r|") as tar:
             for info in tar:
-                data = tar.extractfile(info).read()
+                data = _read(tar, info)
                 if len(data) != info.size:
                     return
                 yield info.name, data
