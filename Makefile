@@ -5,7 +5,7 @@ STAMP   := .venv/.installed
 DEMO    := data/demo-ao
 RUN     := data/runs/demo-ao
 
-.PHONY: setup demo test bench lint clean llvm reproduce docs table1
+.PHONY: setup demo test test-quick bench lint clean llvm reproduce docs table1
 
 EFFECT  ?= ao
 PROFILE ?= cpu
@@ -56,9 +56,13 @@ $(DOCS): pyproject.toml
 table1: setup
 	cd bench && ../$(PY) bench_table1.py --profile $(PROFILE)
 
-# Run the test suite (tiny renders; `-m slow` for the longer ones).
+# Run the test suite (tiny renders; `-m slow` for the longer ones): the CI gate.
 test: setup
 	$(PY) -m pytest -q
+
+# The quick tier: every package's tests but the heavy ones (rendering, training, subprocesses).
+test-quick: setup
+	$(PY) -m pytest -q -m "not slow and not heavy"
 
 # Benchmarks: ours vs. Mitsuba's built-ins and raw ray casting, side by side in one run.
 bench: setup

@@ -11,7 +11,7 @@ export PYTHONPATH="$PWD/src:/tmp/site" PYTHONUNBUFFERED=1
     nvidia-smi -L
     python3 scripts/device_check.py check .gpu-kit/llvm --bench "$@"
     checked=$?
-    python3 -m pytest -q -p no:cacheprovider tests/test_baselines.py -k cuda
+    python3 -m pytest -q -p no:cacheprovider tests/assess/baselines/test_baselines.py -k cuda
     tested=$?
     exit $((checked || tested))
 } 2>&1 | tee "${OUT:-/tmp}/device-check.log"

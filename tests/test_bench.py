@@ -4,6 +4,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.heavy  # each test starts a benchmark script in a process of its own
+
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 

@@ -121,6 +121,7 @@ def test_sample_json_holds_provenance_and_intrinsics(dataset):
         assert ref.shape == (16, 16, 1) and 0 <= ref.min() and ref.max() <= 1
 
 
+@pytest.mark.heavy
 def test_same_seed_same_bytes_in_another_process(dataset, recipes, tmp_path):
     """A second render in a fresh process with one thread gives identical shard bytes; the
     render seconds are beside them, in timing/<split>/<shard>.json."""
@@ -164,6 +165,7 @@ def test_resume_renders_only_missing_shards(recipes, tmp_path):
     assert json.loads((out / "dataset.json").read_text())["complete"]
 
 
+@pytest.mark.heavy
 def test_val_references_at_their_own_spp_and_old_renders_resume(recipes, tmp_path):
     """--val-spp renders val at its own spp (one view of 10 per train scene: val fraction 0.1);
     a render.json from before the option resumes as if val had the train spp."""
@@ -249,6 +251,7 @@ def test_noise_is_stored_recorded_and_survives_augment(recipes, tmp_path, mi):
     assert run("verify", str(out)).exit_code == 0
 
 
+@pytest.mark.heavy
 def test_the_sampler_is_recorded_and_old_renders_resume_with_theirs(recipes, tmp_path):
     """--sampler independent is recorded and gives other bytes than sobol; a render.json from
     before --sampler (white noise) resumes only with --sampler independent, and says so."""

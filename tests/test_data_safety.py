@@ -20,9 +20,11 @@ import torch
 from PIL import Image
 
 from dsgen.storage import manifest
+from tests.datasets.test_capture import rendered
 from tests.helpers import ball, ground, write_recipe
-from tests.test_capture import rendered
 from tests.test_safety import TINY, base, cli, one_line_error, recipes, second, snapshot, trained
+
+pytestmark = pytest.mark.heavy  # its fixtures (test_safety's, test_capture's) render and train
 
 __all__ = ["base", "recipes", "rendered", "second", "trained"]  # fixtures shared with others
 

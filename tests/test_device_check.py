@@ -27,6 +27,7 @@ def run(*args) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, SCRIPT, *map(str, args)], capture_output=True, text=True)
 
 
+@pytest.mark.heavy
 def test_the_dry_run_renders_verifies_compares_and_trains(tmp_path):
     base = tmp_path / "llvm"
     made = run("against", base, "--effects", "ao", "--res", "32", "--spp", "8")
@@ -66,6 +67,7 @@ def test_a_check_without_its_llvm_renders_is_one_line_and_exit_2(tmp_path):
     )
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the refusal without CUDA")
 def test_a_cuda_only_baseline_bench_without_cuda_is_one_line_and_exit_2():
     bench = SCRIPT.parents[1] / "bench" / "bench_baselines.py"

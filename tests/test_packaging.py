@@ -17,6 +17,8 @@ import pytest
 from dsgen.scene.recipe import builtin_recipes
 from dsgen.storage import manifest
 
+pytestmark = pytest.mark.heavy  # builds an sdist and a wheel, installs the wheel into a fresh venv
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

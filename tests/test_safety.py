@@ -35,6 +35,8 @@ from dsgen.storage.shards import (
 )
 from tests.helpers import ball, ground, write_recipe
 
+pytestmark = pytest.mark.heavy  # its module fixtures render and train; commands killed anywhere
+
 TINY = ("--views", "4", "--test-views", "2", "--val-fraction", "0.25", "--res", "16")
 TINY += ("--spp", "2", "--test-spp", "2", "--shard-size", "2")
 

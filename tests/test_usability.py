@@ -39,6 +39,7 @@ def _param(command: str, name: str):
     return cmd, next(p for p in cmd.params if p.name == name)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize(
     "command, name, choices",
     [
@@ -70,6 +71,7 @@ def test_every_device_option_defaults_to_auto():
     assert defaults and set(defaults.values()) == {"auto"}, defaults
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize(
     "args, words",
     [
@@ -89,6 +91,7 @@ def test_usage_errors_are_one_line_exit_2(tmp_path, args, words):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.heavy
 def test_a_toml_config_sets_train_and_render_and_flags_win(data, tmp_path):
     (tmp_path / "t.toml").write_text('steps = 3\nbatch-size = 2\nloss = "l1"\ncrop = 0\n')
     r = cli("train", data, "--out", tmp_path / "r", "--config", tmp_path / "t.toml",
@@ -124,6 +127,7 @@ def test_a_bad_toml_config_is_one_line_and_writes_nothing(data, tmp_path, text, 
     assert all(w in r.output for w in words) and not (tmp_path / "r").exists()
 
 
+@pytest.mark.heavy
 def test_shade_takes_many_images_in_one_process(data, tmp_path):
     run = tmp_path / "run"
     assert cli("train", data, "--out", run, "--steps", "2", "--crop", "0").exit_code == 0
@@ -167,6 +171,7 @@ def test_missing_built_in_data_is_one_clear_error(monkeypatch, tmp_path):
         builtin.folder("_nope", "nope")
 
 
+@pytest.mark.heavy
 def test_a_data_set_and_its_run_moved_together_keep_working(data, tmp_path):
     """Paths in config.json and augment's json are relative to their folders: after a move,
     evaluate finds the data, report the run's data set, and augment resumes as the same run."""
