@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 import torch
 
+pytestmark = pytest.mark.heavy  # two source trees render, augment and train
+
 BEFORE = "6ccbfa1f28a04c7cc7ab03f6392a006f1cd2fbbe"
 """The last revision before datasets/, learn/ and assess/ (and the typed manifest) existed."""
 ROOT = Path(__file__).resolve().parents[1]

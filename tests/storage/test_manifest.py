@@ -15,7 +15,7 @@ from dsgen.storage import manifest
 from dsgen.storage.jobs import Runner
 from dsgen.storage.manifest import Augmentation, Manifest, Shard
 
-FORMAT1 = Path(__file__).parent / "data" / "format1"
+FORMAT1 = Path(__file__).parents[1] / "data" / "format1"
 
 
 def minimal(**changes) -> dict:
