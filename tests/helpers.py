@@ -100,3 +100,14 @@ def ply_shapes(folder, objects, colours) -> dict:
             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": c}},
         }
     return shapes
+
+
+def crate_recipe(folder) -> Path:
+    """A user recipe "aug" (train): a floor, a ball and a crate, as OBJ, PLY and STL files."""
+    crate = box((0.8, 1.2, 0.7), (-1.0, 0.6, -0.4), "crate")
+    meshes = {
+        "floor.obj": ground(),
+        "ball.ply": ball(0.6, [0.3, 0.6, 0.1], 3),
+        "crate.stl": trimesh.Trimesh(crate.vertices, crate.faces),
+    }
+    return write_recipe(folder, "aug", "train", meshes)

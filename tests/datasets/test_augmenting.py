@@ -14,23 +14,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 
 from dsgen import augment
 from dsgen.sample import decode
 from dsgen.storage.shards import read_samples, sha256
-from tests.helpers import ball, box, ground, tiny, write_recipe
+from tests.helpers import ball, crate_recipe, ground, tiny, write_recipe
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
-    crate = box((0.8, 1.2, 0.7), (-1.0, 0.6, -0.4), "crate")
-    meshes = {
-        "floor.obj": ground(),
-        "ball.ply": ball(0.6, [0.3, 0.6, 0.1], 3),
-        "crate.stl": trimesh.Trimesh(crate.vertices, crate.faces),
-    }
-    return write_recipe(tmp_path_factory.mktemp("aug"), "aug", "train", meshes)
+    return crate_recipe(tmp_path_factory.mktemp("aug"))
 
 
 def test_online_transform_equals_the_baked_sample(recipe, tmp_path, mi):

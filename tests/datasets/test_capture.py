@@ -6,6 +6,7 @@ rs data refuses rotations and flips, and rendering rs points to ingest."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -263,3 +264,28 @@ def test_bad_captures_and_exports_are_one_line(rendered, tmp_path):
     assert not (tmp_path / "y").exists() and not list(
         tmp_path.glob("*.tmp")
     )  # nothing half-written
+
+
+def test_a_redwood_style_folder_of_jpeg_colour_and_millimetre_depth_ingests(rendered, tmp_path):
+    """rgb/*.jpg beside depth/*.png (Redwood and ScanNet write JPEG colour, depth in mm) gives
+    the same geometry as the TUM export it was made from."""
+    src = next(p for p in (rendered / "cap").iterdir() if p.is_dir())
+    seq = tmp_path / "redwood" / src.name
+    (seq / "rgb").mkdir(parents=True)
+    shutil.copytree(src / "depth", seq / "depth")
+    for png in sorted((src / "rgb").glob("*.png")):
+        Image.open(png).convert("RGB").save(
+            seq / "rgb" / f"{png.stem}.jpg", quality=95, subsampling=0
+        )
+    intrinsics = json.loads((src / "intrinsics.json").read_text())
+    shutil.copy(src / "intrinsics.json", seq / "intrinsics.json")
+    done = cli("ingest", "rgbd", tmp_path / "redwood", "--out", tmp_path / "rs", "--split-by",
+               "frame", "--val-fraction", "0", "--max-depth", "60")  # fmt: skip
+    assert done.exit_code == 0, done.output
+    ours, theirs = samples(tmp_path / "rs"), samples(rendered / "rs")
+    assert ours.keys() == theirs.keys() and intrinsics["depth_scale"] == 1000
+    for key, (a, photo, _) in ours.items():
+        b, reference, _ = theirs[key]
+        np.testing.assert_array_equal(a["Ps"], b["Ps"])
+        np.testing.assert_array_equal(a["Ns"], b["Ns"])
+        assert np.abs(photo - reference).mean() < 0.02  # JPEG's loss, nothing else

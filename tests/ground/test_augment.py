@@ -13,18 +13,12 @@ from dsgen.effects import RENDERED
 from dsgen.sample import decode
 from dsgen.scene.model import Material, PointLight, Scene, SceneObject
 from dsgen.storage.shards import read_samples
-from tests.helpers import ball, box, ground, tiny, view_context, write_recipe
+from tests.helpers import box, crate_recipe, tiny, view_context
 
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory):
-    crate = box((0.8, 1.2, 0.7), (-1.0, 0.6, -0.4), "crate")
-    meshes = {
-        "floor.obj": ground(),
-        "ball.ply": ball(0.6, [0.3, 0.6, 0.1], 3),
-        "crate.stl": trimesh.Trimesh(crate.vertices, crate.faces),
-    }
-    return write_recipe(tmp_path_factory.mktemp("aug"), "aug", "train", meshes)
+    return crate_recipe(tmp_path_factory.mktemp("aug"))
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,11 @@ folder of them. Intrinsics are OpenCV's (pixel centres at integer coordinates), 
 
 Per frame: colour sRGB to linear (the reference); depth in metres (disparity d: f B / (d +
 doffs)); Ps by back-projection in dsgen's camera space (OpenCV axes, K with pixel centres at +0.5);
-Ds = Ps.z; Ns from the depth by one-sided differences that never cross a depth edge (the side
-with the smaller step; a step of more than `edge` of the depth to both sides is an edge unless
-both are alike, a slanted surface), unit and facing the camera; mask 0 where depth is missing,
-out of [min_depth, max_depth], at a discontinuity, or where no normal can be formed.
+Ds = Ps.z; Ns from the depth by an adaptive plane fit that holds up under quantisation and
+sensor noise and never mixes depths across an edge or a crease (`depth_normals`), unit and
+facing the camera; mask 0 where depth is missing, out of [min_depth, max_depth], at a
+discontinuity (a step of more than `edge` of the depth to both sides, unless both are alike: a
+slanted surface), or where no normal can be formed.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 from PIL import Image
 
 from dsgen import __version__
+from dsgen.datasets import depth_normals
 from dsgen.datasets.ingest_config import IngestConfig, Intrinsics
 from dsgen.sample import IDENTITY, Sample, sample_key
 from dsgen.scene.textures import srgb_to_linear
@@ -95,10 +97,13 @@ def frames(seq: Path) -> list[Frame]:
                 out.append(Frame(seq.name, len(out), seq / name, seq / depth[j][1]))
         return out
     files = {p.stem: p for p in sorted((seq / "depth").glob("*")) if p.suffix in DEPTH_SUFFIXES}
-    names = [p for p in sorted((seq / "rgb").glob("*.png")) if p.stem in files]
+    colour = (p for p in sorted((seq / "rgb").glob("*")) if p.suffix.lower() in COLOUR_SUFFIXES)
+    names = [p for p in colour if p.stem in files]
     return [Frame(seq.name, i, p, files[p.stem]) for i, p in enumerate(names)]
 
 
+COLOUR_SUFFIXES = (".png", ".jpg", ".jpeg")
+"""Colour frames of an rgb/ folder (8 bits a channel; Redwood and ScanNet write JPEG)."""
 TUM_DEPTH_SCALE = 5000.0
 
 
@@ -228,8 +233,11 @@ def fit(colour: np.ndarray, depth: np.ndarray, k: Intrinsics, cfg: IngestConfig)
     return colour, depth, k
 
 
-def buffers(depth: np.ndarray, k: Intrinsics, cfg: IngestConfig) -> dict[str, np.ndarray]:
-    """Ps, Ns, Ds and mask of one depth image (module docstring)."""
+def buffers(
+    depth: np.ndarray, k: Intrinsics, cfg: IngestConfig, quantum: float = 0.0
+) -> dict[str, np.ndarray]:
+    """Ps, Ns, Ds and mask of one (H, W) depth image in metres (module docstring); `quantum`:
+    its depth step in metres (0: float depth)."""
     h, w = depth.shape
     K = k.K()
     u = (np.arange(w) + 0.5 - K[0, 2]) / K[0, 0]
@@ -237,36 +245,35 @@ def buffers(depth: np.ndarray, k: Intrinsics, cfg: IngestConfig) -> dict[str, np
     z = depth
     P = np.stack([u[None, :] * z, v[:, None] * z, z], -1)
     valid = (z >= cfg.min_depth) & (z <= cfg.max_depth)
-    zp = np.pad(np.where(valid, z, np.nan), 1, constant_values=np.nan)
-    Pp = np.pad(P, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan)
-    steps = {}
-    for axis, (a, b) in (("u", ((1, 2), (1, 0))), ("v", ((2, 1), (0, 1)))):
-        fwd = Pp[a[0] : a[0] + h, a[1] : a[1] + w] - P
-        bwd = P - Pp[b[0] : b[0] + h, b[1] : b[1] + w]
+    n = depth_normals.estimate(
+        P, valid, K[0, 0], quantum, cfg.normal_window, cfg.normal_smoothing, cfg.edge
+    )
+    mask = valid & ~discontinuity(np.where(valid, z, np.nan), cfg.edge) & (np.abs(n).sum(-1) > 0)
+    m = mask[..., None]
+    return {
+        "Ps": np.where(m, P, 0.0).astype(np.float32),
+        "Ns": np.where(m, n, 0.0).astype(np.float32),
+        "Ds": np.where(m, z[..., None], 0.0).astype(np.float32),
+        "mask": m.astype(np.float32),
+    }
+
+
+def discontinuity(z: np.ndarray, edge: float) -> np.ndarray:
+    """(H, W) bool: pixels with a depth step of more than `edge` of their depth to both
+    neighbours along a row or a column (unless the two steps are alike: a slanted surface),
+    or a missing neighbour (NaN) on one side and such a step on the other: a mixed pixel."""
+    h, w = z.shape
+    zp = np.pad(z, 1, constant_values=np.nan)
+    found = np.zeros((h, w), bool)
+    for a, b in (((1, 2), (1, 0)), ((2, 1), (0, 1))):
         jf = np.abs(zp[a[0] : a[0] + h, a[1] : a[1] + w] - z)
         jb = np.abs(z - zp[b[0] : b[0] + h, b[1] : b[1] + w])
         jf, jb = np.where(np.isnan(jf), np.inf, jf), np.where(np.isnan(jb), np.inf, jb)
-        use_fwd = jf <= jb
-        step = np.where(use_fwd[..., None], fwd, bwd)
         jump = np.minimum(jf, jb)
-        # A small step to one side, or equal steps to both (a slanted surface), is no edge.
         with np.errstate(invalid="ignore"):  # inf - inf where both neighbours are missing
             slope = np.isfinite(jf) & np.isfinite(jb) & (np.abs(jf - jb) <= 0.25 * jump)
-        steps[axis] = (step, (jump <= cfg.edge * z) | slope)
-    (du, ok_u), (dv, ok_v) = steps["u"], steps["v"]
-    n = -np.cross(du, dv)  # image x right, y down, z forward: -(du x dv) faces the camera
-    length = np.linalg.norm(n, axis=-1, keepdims=True)
-    mask = valid & ok_u & ok_v & (length[..., 0] > 0) & np.isfinite(length[..., 0])
-    n = np.where(mask[..., None], n / np.where(length > 0, length, 1.0), 0.0)
-    n = np.where((np.sum(n * P, -1) > 0)[..., None], -n, n)  # face the camera
-    m = mask[..., None].astype(np.float64)
-    P = np.where(mask[..., None], P, 0.0)
-    return {
-        "Ps": (P * m).astype(np.float32),
-        "Ns": n.astype(np.float32),
-        "Ds": P[..., 2:3].astype(np.float32),
-        "mask": m.astype(np.float32),
-    }
+        found |= ~((jump <= edge * z) | slope)
+    return found
 
 
 def sample_of(frame: Frame, split: str, cfg: IngestConfig, calib) -> Sample:
@@ -274,7 +281,8 @@ def sample_of(frame: Frame, split: str, cfg: IngestConfig, calib) -> Sample:
     colour = np.asarray(Image.open(frame.rgb).convert("RGB"), np.float64) / 255.0
     depth = read_depth(frame.depth, cfg, k0, scale)
     colour, depth, k = fit(colour, depth, k0, cfg)
-    arrays = buffers(depth, k, cfg)
+    quantum = 0.0 if cfg.disparity or frame.depth.suffix != ".png" else 1.0 / scale
+    arrays = buffers(depth, k, cfg, quantum)
     h, w = depth.shape
     key = sample_key(frame.sequence, frame.index)
     meta = {

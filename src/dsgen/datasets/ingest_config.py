@@ -68,6 +68,12 @@ class IngestConfig:
     """Farther depths are masked, metres."""
     edge: float = 0.05
     """A depth step to a neighbour of more than this share of the depth is a discontinuity."""
+    normal_window: float = 0.05
+    """Ns: the largest plane-fit window, metres across at the pixel's depth (so the same patch
+    at any resolution); smaller windows where a larger one would span an edge or a crease."""
+    normal_smoothing: float = 0.08
+    """Ns: where the depth is noisier than its quantisation, normals are averaged over this
+    many metres among neighbours of like normal and depth (0: never)."""
     crop: int | None = None
     """Centre square crop of this size, pixels (before --res)."""
     res: int | None = None
@@ -101,6 +107,12 @@ class IngestConfig:
         if not 0 < self.edge < math.inf:
             raise ValueError(
                 f"--edge must be a share of the depth > 0, got {self.edge} (0.05: a 5 % step)"
+            )
+        if not 0 < self.normal_window < math.inf:
+            raise ValueError(f"--normal-window must be > 0 metres, got {self.normal_window}")
+        if not 0 <= self.normal_smoothing < math.inf:
+            raise ValueError(
+                f"--normal-smoothing must be >= 0 metres (0: none), got {self.normal_smoothing}"
             )
         if not math.isfinite(self.doffs):
             raise ValueError(f"--doffs must be finite, got {self.doffs}")
