@@ -183,9 +183,10 @@ def test_scene_names_are_unique_within_a_render(tmp_path, mi):
 def test_a_stop_signal_at_any_instant_of_start_up_stops_cleanly(base, second, tmp_path, sig):
     """`dsgen merge` sent the signal from 0.15 s to 1.5 s after its start (inside the CLI's
     imports, trimesh's among them, whose `except BaseException` swallowed the stop: the merge
-    ran on and exited 0): each run ends with the signal's exit code and at most one line, and a
-    rerun gives the bytes of an uninterrupted merge. (Python's own start-up, before dsgen's
-    first line runs, takes about 0.03 s here: a SIGINT then is Python's KeyboardInterrupt.)"""
+    ran on and exited 0): each run ends with the signal's exit code and at most one line beside
+    its progress lines, and a rerun gives the bytes of an uninterrupted merge. (Python's own
+    start-up, before dsgen's first line runs, takes about 0.03 s here: a SIGINT then is
+    Python's KeyboardInterrupt.)"""
     whole = tmp_path / "whole"
     assert cli("merge", base, second, "--out", whole).exit_code == 0
     command = [sys.executable, "-m", "dsgen", "merge", str(base), str(second), "--out"]
@@ -200,7 +201,9 @@ def test_a_stop_signal_at_any_instant_of_start_up_stops_cleanly(base, second, tm
             assert b"merged" in stdout
         else:
             assert p.returncode in (code, -sig), (delay, p.returncode, stderr)
-            assert len(stderr.decode().strip().splitlines()) <= 1, stderr
+            said = stderr.decode().strip().splitlines()
+            others = [ln for ln in said if not ln.startswith("merge: ")]  # beside progress
+            assert len(others) <= 1 and (not others or said[-1] == others[0]), stderr
             assert cli("merge", base, second, "--out", out).exit_code == 0
         assert snapshot(out) == snapshot(whole) | {"merge.json": (out / "merge.json").read_bytes()}
 

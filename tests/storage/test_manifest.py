@@ -118,7 +118,9 @@ def test_runner_claims_only_new_empty_or_its_own_folders(tmp_path):
         other.claim()
     (tmp_path / "foreign").mkdir()
     (tmp_path / "foreign" / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="holds notes.txt but no merge.json: not a merge"):
+    with pytest.raises(
+        ValueError, match="holds notes.txt but no merge.json: not an output of dsgen merge"
+    ):
         Runner("merge", tmp_path / "foreign", "merge.json", {}).claim()
     (tmp_path / "file").write_text("")
     with pytest.raises(ValueError, match="is a file; expected a folder"):

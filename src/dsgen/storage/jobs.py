@@ -52,8 +52,9 @@ class Runner:
             found = sorted(p.name for p in out.iterdir())
             shown = ", ".join(found[:4]) + (", ..." if len(found) > 4 else "")
             raise ValueError(
-                f"--out '{out}' holds {shown} but no {self.marker}: not a {self.name} of "
-                f"dsgen's; expected a new or empty folder, or a {self.name} to resume"
+                f"--out '{out}' holds {shown} but no {self.marker}: not an output of dsgen "
+                f"{self.name}; expected a new or empty folder, or an interrupted {self.name} to "
+                "resume"
             )
         try:
             stored = json.loads(path.read_text())
