@@ -1,7 +1,7 @@
 """mkdocs hook: the README becomes the site's index page, the benchmark results in
-bench/results/*.md become pages under bench/ with an index, and links between them are pointed
-at the site's pages (the repository's other files at the repository); the Markdown stays
-readable on the repository as written."""
+bench/results/*.md become pages under bench/ with an index (their PNGs beside them), and links
+between them are pointed at the site's pages (the repository's other files at the
+repository); the Markdown stays readable on the repository as written."""
 
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ def on_files(files, config):
     names = sorted(p.name for p in RESULTS.glob("*.md"))
     for name in names:
         files.append(File.generated(config, f"bench/{name}", abs_src_path=str(RESULTS / name)))
+    for image in sorted(RESULTS.glob("*.png")):  # the pictures the result pages show
+        files.append(File.generated(config, f"bench/{image.name}", abs_src_path=str(image)))
     listing = "\n".join(f"- [{n[:-3]}]({n})" for n in names)
     index = "# Benchmark results\n\nWritten by `make bench` (`bench/*.py`), each dated and with "
     index += f"its machine named.\n\n{listing}\n"

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
 import io
 import json
 import os
@@ -96,11 +97,9 @@ class Log:
                 _truncate_rows(path, step)
         self.jsonl = open(run / METRICS, "a")
         self.tb: SummaryWriter | None = None
-        try:
+        if importlib.util.find_spec("tensorboard") is not None:  # optional
             from torch.utils.tensorboard import SummaryWriter
-        except ImportError:  # tensorboard is optional
-            pass
-        else:
+
             self.tb = SummaryWriter(str(run / TENSORBOARD), purge_step=step or None)
 
     def write(self, row: dict) -> None:
