@@ -17,6 +17,8 @@ step, which keeps creases). Invalid depth (0) is never read.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 SCALES = (1, 2, 3, 5, 8, 12, 18, 27)
@@ -56,15 +58,16 @@ def estimate(
     fits = _Fits(_table(P, valid), ys, xs, h, w)
     everyone, r = np.arange(len(ys)), FLOOR_RADIUS
     spread2 = np.min(  # the best of the centred and corner windows: creases do not count
-        [fits.at(r, dy, dx, everyone)[1] for dy, dx in ((0, 0), *corners(r))], 0
+        [fits.at(r, dy, dx, everyone).residual for dy, dx in ((0, 0), *corners(r))], 0
     )
     floor = NoiseFloor(spread2, z, quantum)
-    largest = np.maximum(window_m * focal / z, _noise_radius(floor(z), z, focal))
+    floor_z = floor(z)
+    largest = np.maximum(window_m * focal / z, _noise_radius(floor_z, z, focal))
     n = _fit(fits, floor, largest)
     n = -n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)  # faces the camera
     out = np.zeros((h, w, 3))
     out[ys, xs] = n
-    if np.median(floor(z) * z**4) > NOISE_FACTOR * (quantum**2 / 12) and smooth_m > 0:
+    if np.median(floor_z * z**4) > NOISE_FACTOR * (quantum**2 / 12) and smooth_m > 0:
         out = bilateral(out, P[..., 2] * valid, focal, smooth_m, edge)
         out = np.where(
             (np.sum(out * np.where(valid[..., None], P, 0), -1) > 0)[..., None], -out, out
@@ -87,6 +90,19 @@ def _table(P: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return table
 
 
+class Windows(NamedTuple):
+    """Plane fits of K windows."""
+
+    coef: np.ndarray
+    """(K, 3) (a, b, c) of s = a u + b v + c."""
+    residual: np.ndarray
+    """(K,) residual variance of s (inf where no plane can be fitted)."""
+    points: np.ndarray
+    """(K,) valid points."""
+    far_z: np.ndarray
+    """(K,) the far depth: the inverse depth's mean less two deviations."""
+
+
 class _Fits:
     """Least-squares fits of the inverse depth s = a u + b v + c over square windows around the
     valid pixels (ys, xs). Depth noise is noise in s only, so the fit stays unbiased when the
@@ -94,12 +110,10 @@ class _Fits:
 
     def __init__(self, table: np.ndarray, ys: np.ndarray, xs: np.ndarray, h: int, w: int):
         self.table, self.ys, self.xs, self.h, self.w = table, ys, xs, h, w
-        self.far_z = np.zeros(0)
 
-    def at(self, r: int, dy: int, dx: int, idx: np.ndarray) -> tuple[np.ndarray, ...]:
-        """((a, b, c) (K, 3), residual variance of s (K,), point count (K,)) of the radius-r
-        windows centred (dy, dx) away from pixels `idx`, clipped to the image; `far_z` is set
-        to each window's far depth (its inverse depth's mean less two deviations)."""
+    def at(self, r: int, dy: int, dx: int, idx: np.ndarray) -> Windows:
+        """The fits of the radius-r windows centred (dy, dx) away from pixels `idx`, clipped
+        to the image."""
         cy, cx = self.ys[idx] + dy, self.xs[idx] + dx
         y0, y1 = np.clip(cy - r, 0, self.h), np.clip(cy + r + 1, 0, self.h)
         x0, x1 = np.clip(cx - r, 0, self.w), np.clip(cx + r + 1, 0, self.w)
@@ -118,8 +132,8 @@ class _Fits:
         coef = np.stack([a, b, ms - a * mu - b * mv], -1)
         sse = n * (css - a * cus - b * cvs)
         residual = np.where(solvable, np.maximum(sse, 0) / np.maximum(n - 3, 1), np.inf)
-        self.far_z = 1.0 / np.maximum(ms - 2 * np.sqrt(np.maximum(css, 0)), ms / 10)
-        return coef, residual, n
+        far_z = 1.0 / np.maximum(ms - 2 * np.sqrt(np.maximum(css, 0)), ms / 10)
+        return Windows(coef, residual, n, far_z)
 
 
 class NoiseFloor:
@@ -163,16 +177,17 @@ def _fit(fits: _Fits, floor: NoiseFloor, largest: np.ndarray) -> np.ndarray:
         if len(idx) == 0:
             continue
         enough = max(6, (2 * r + 1) ** 2 // 3)  # points for a plane, not a few stray pixels
-        best_coef, best, count = fits.at(r, 0, 0, idx)
-        best = np.where(count >= enough, best, np.inf)
-        ok = best <= NOISE_FACTOR * floor(fits.far_z)
+        centred = fits.at(r, 0, 0, idx)
+        best_coef = centred.coef
+        best = np.where(centred.points >= enough, centred.residual, np.inf)
+        ok = best <= NOISE_FACTOR * floor(centred.far_z)
         off = ~ok  # a centred window that fits is kept: curved surfaces need it, a corner's
         for dy, dx in corners(r):  # is biased
-            coef, spread, count = fits.at(r, dy, dx, idx[off])
-            spread = np.where(count >= enough, spread, np.inf)
-            good = (spread <= NOISE_FACTOR * floor(fits.far_z)) & (spread < best[off])
+            shifted = fits.at(r, dy, dx, idx[off])
+            spread = np.where(shifted.points >= enough, shifted.residual, np.inf)
+            good = (spread <= NOISE_FACTOR * floor(shifted.far_z)) & (spread < best[off])
             take = np.flatnonzero(off)[good]
-            best[take], best_coef[take], ok[take] = spread[good], coef[good], True
+            best[take], best_coef[take], ok[take] = spread[good], shifted.coef[good], True
         if last:
             ok = np.isfinite(best)
         chosen[idx[ok]] = best_coef[ok]
