@@ -289,3 +289,22 @@ def test_a_redwood_style_folder_of_jpeg_colour_and_millimetre_depth_ingests(rend
         np.testing.assert_array_equal(a["Ps"], b["Ps"])
         np.testing.assert_array_equal(a["Ns"], b["Ns"])
         assert np.abs(photo - reference).mean() < 0.02  # JPEG's loss, nothing else
+
+
+@pytest.mark.parametrize(
+    "flag, value, message",
+    [
+        ("--normal-window", "0", "--normal-window must be > 0 metres, got 0.0"),
+        ("--normal-window", "inf", "--normal-window must be > 0 metres, got inf"),
+        ("--normal-smoothing", "-0.1", "--normal-smoothing must be >= 0 metres (0: none)"),
+    ],
+)
+def test_bad_normal_windows_are_one_line_and_write_nothing(tmp_path, flag, value, message):
+    (tmp_path / "cap" / "rgb").mkdir(parents=True)
+    (tmp_path / "cap" / "depth").mkdir()
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(tmp_path / "cap/rgb/a.png")
+    Image.fromarray(np.full((8, 8), 1000, np.uint16)).save(tmp_path / "cap/depth/a.png")
+    result = cli("ingest", "rgbd", tmp_path / "cap", "--out", tmp_path / "o",
+                 "--intrinsics", "8,8,4,4", flag, value)  # fmt: skip
+    assert result.exit_code == 2 and message in result.output, result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

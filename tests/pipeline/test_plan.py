@@ -25,3 +25,21 @@ def test_holdout_recipes_keep_test_scenes_with_other_generator_seeds():
     ) or not np.allclose(before.objects[0].vertices, after.objects[0].vertices)
     with pytest.raises(SceneError, match="none of the scenes .* is a test scene"):
         holdout_recipes([r for r in builtin.values() if r.split == "train"])
+
+
+def test_effect_parameters_resolve_to_the_effects_dataclass_once():
+    """A mapping of strings (the command line, TOML) becomes the effect's params dataclass, which
+    the kernel receives and which is written as JSON; anything else is one clear error."""
+    import pytest
+
+    from dsgen.effects.ao import AOParams
+    from dsgen.pipeline.config import RenderConfig
+
+    cfg = RenderConfig(effect="ao", params={"radius": "0.7"}).resolved()
+    assert cfg.params == AOParams(radius=0.7) and cfg.resolved().params is cfg.params
+    assert cfg.to_json()["params"] == cfg.effect_params_json == {**cfg.effect_params_json}
+    assert cfg.effect_params_json["radius"] == 0.7
+    with pytest.raises(ValueError, match=r"effect parameters 3: expected NAME=VALUE settings"):
+        RenderConfig(effect="ao", params=3).resolved()
+    with pytest.raises(ValueError, match="'ao' has no parameter 'sigma'"):
+        RenderConfig(effect="ao", params={"sigma": "1"}).resolved()

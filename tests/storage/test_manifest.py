@@ -184,3 +184,22 @@ def test_a_stopped_merge_resumes_to_the_same_data_set(tmp_path, monkeypatch):
     monkeypatch.setattr(merging, "copy_shard", real)
     got = merging.merge([src], tmp_path / "got", show_progress=False)
     assert got.shards == want.shards and got.samples == want.samples
+
+
+def test_a_mistyped_manifest_is_one_line_from_every_command(tmp_path):
+    """Through the command line: exit 2, one line naming the bad value, nothing written."""
+    from typer.testing import CliRunner
+
+    from dsgen.cli import app
+
+    ds = tmp_path / "ds"
+    shutil.copytree(FORMAT1 / "ao", ds)
+    data = json.loads((ds / "dataset.json").read_text())
+    (ds / "dataset.json").write_text(json.dumps({**data, "resolution": [16]}))
+    before = sorted(p.name for p in ds.rglob("*"))
+    for args in (["verify", ds], ["stats", ds], ["augment", ds], ["upgrade", ds]):
+        result = CliRunner().invoke(app, [str(a) for a in args])
+        assert result.exit_code == 2, (args, result.output)
+        assert "resolution [16]; expected [width, height]" in result.output
+        assert len(result.output.strip().splitlines()) == 1, result.output
+    assert sorted(p.name for p in ds.rglob("*")) == before
