@@ -15,5 +15,17 @@ def main() -> None:
 
         app()
     except stopping.Stopped as e:
-        print(f"dsgen: interrupted ({e.name})", file=sys.stderr)
-        sys.exit(stopping.EXIT_CODES[e.name])
+        stopped(e.name)
+    except Exception:
+        # A stop raised inside code that wraps what it raises (Python turns an exception in a
+        # descriptor's __set_name__, as a dataclass field's during class creation, into a
+        # RuntimeError) is still the stop: the note says so.
+        name = stopping.noted()
+        if name is None:
+            raise
+        stopped(name)
+
+
+def stopped(name: str) -> None:
+    print(f"dsgen: interrupted ({name})", file=sys.stderr)
+    sys.exit(stopping.EXIT_CODES[name])

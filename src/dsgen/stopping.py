@@ -58,6 +58,11 @@ def install(interrupt: bool = False) -> None:
         signal.signal(signal.SIGINT, _raise)
 
 
+def noted() -> str | None:
+    """The first stop signal that arrived in this process, or None."""
+    return _noted[0] if _noted else None
+
+
 def check() -> None:
     """Raise Stopped if a stop signal arrived, even one whose exception something swallowed:
     every whole-file write (`atomic_write`: manifests, configs, markers, merged shards) and the

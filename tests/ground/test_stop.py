@@ -240,3 +240,25 @@ def test_a_stopped_render_stops_its_workers_and_the_rerun_completes(want, tmp_pa
     want_views = [m for _, m in read_samples(want / SHARD)]
     got_views = [m for s in shards for _, m in read_samples(s)]
     assert got_views == want_views  # the same samples, one per shard
+
+
+def test_a_stop_that_a_library_rewraps_at_start_up_is_still_the_stop():
+    """A SIGTERM inside a dataclass's creation (Python wraps what a field's __set_name__ raises
+    in a RuntimeError) ends `dsgen` as the stop: its exit code and one line, no traceback."""
+    code = (
+        "import runpy, signal, os, dataclasses, sys\n"
+        "from dsgen import entry, stopping\n"
+        "stopping.install(interrupt=True)\n"
+        "class Bad:\n"
+        "    def __set_name__(self, owner, name):\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "import dsgen.cli\n"
+        "def app():\n"
+        "    class Late:\n"
+        "        x = Bad()\n"
+        "dsgen.cli.app = app\n"
+        "entry.main()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 143, done.stderr
+    assert done.stderr.strip() == "dsgen: interrupted (SIGTERM)", done.stderr
