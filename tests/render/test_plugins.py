@@ -243,7 +243,8 @@ def failure(call) -> str:
 
 def test_render_raises_the_plugins_message_first_and_metal_is_refused(tmp_path, mi):
     """plugins.render gives the integrator's ValueError itself (mi.render wraps it); a conductor
-    BSDF, which has no diffuse reflectance and would shade black, is refused naming its shape."""
+    BSDF, which has no diffuse lobe and would shade black, is refused naming its shape, also
+    inside twosided or bumpmap; a twosided diffuse one renders."""
     from dsgen.render import plugins
 
     xml = write_xml(tmp_path, '<integrator type="dsgen_direct"/>')
@@ -254,8 +255,17 @@ def test_render_raises_the_plugins_message_first_and_metal_is_refused(tmp_path, 
         plugins.render(mi.load_file(str(xml)))
     metal = write_xml(tmp_path, '<integrator type="dsgen_direct"/>',
                       bsdf=lambda m: '<bsdf type="conductor"/>')  # fmt: skip
-    with pytest.raises(ValueError, match="has a 'conductor' BSDF, which dsgen cannot map"):
+    with pytest.raises(ValueError, match="has a 'conductor' BSDF with no diffuse lobe"):
         plugins.render(mi.load_file(str(metal)))
-    diffuse = write_xml(tmp_path, '<integrator type="dsgen_direct"/>',
-                        bsdf=lambda m: '<bsdf type="diffuse"/>')  # fmt: skip
+    wrapped = {
+        "twosided": '<bsdf type="twosided"><bsdf type="roughconductor"/></bsdf>',
+        "bumpmap": '<bsdf type="bumpmap"><texture type="checkerboard"/>'
+        '<bsdf type="conductor"/></bsdf>',
+    }
+    for name, xml_bsdf in wrapped.items():
+        hidden = write_xml(tmp_path, '<integrator type="dsgen_direct"/>', bsdf=lambda m: xml_bsdf)  # noqa: B023
+        with pytest.raises(ValueError, match=f"has a '{name}' BSDF with no diffuse lobe"):
+            plugins.render(mi.load_file(str(hidden)))
+    two = '<bsdf type="twosided"><bsdf type="diffuse"/></bsdf>'
+    diffuse = write_xml(tmp_path, '<integrator type="dsgen_direct"/>', bsdf=lambda m: two)
     assert np.array(plugins.render(mi.load_file(str(diffuse)))).mean() > 0

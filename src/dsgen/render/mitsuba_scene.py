@@ -20,7 +20,7 @@ NEUTRAL: dict[str, Any] = {"rspec": (0.0, 0.0, 0.0), "rgloss": 1.0, "rscatt": (0
 reflectance): no specular lobe, the recipes' default mean free path."""
 
 
-UNMAPPABLE = {
+PLUGIN = {
     "SmoothConductor": "conductor",
     "RoughConductor": "roughconductor",
     "SmoothDielectric": "dielectric",
@@ -31,23 +31,28 @@ UNMAPPABLE = {
     "MeasuredPolarized": "measured_polarized",
     "Polarizer": "polarizer",
     "Retarder": "retarder",
+    "TwoSidedBRDF": "twosided",
+    "BumpMap": "bumpmap",
+    "NormalMap": "normalmap",
+    "Null": "null",
 }
-"""Mitsuba BSDFs with no diffuse reflectance: read as dsgen's materials they would shade black,
-so a scene with one is refused."""
+"""Plugin names of the Mitsuba BSDF classes a scene may hold with no diffuse lobe, for errors."""
 
 
 def scene_materials(scene: mi.Scene) -> MaterialAt:
     """The MaterialAt of a Mitsuba scene: Rdiff is each BSDF's diffuse reflectance at the hit
     (textures included); Rspec, Rgloss and Rscatt are a `dsgen_phong`'s own, else NEUTRAL.
-    A BSDF with no diffuse reflectance (a metal, glass) is refused, naming its shape."""
+    A BSDF with no diffuse lobe (a metal, glass, either inside twosided or bumpmap) is refused,
+    naming its shape: read as dsgen's materials it would shade black."""
     shapes = scene.shapes()
     rows = []
     for shape in shapes:
         bsdf = shape.bsdf()
-        kind = bsdf.class_name() if hasattr(bsdf, "class_name") else ""
-        if kind in UNMAPPABLE:
+        if not mi.has_flag(bsdf.flags(), mi.BSDFFlags.Diffuse):
+            kind = PLUGIN.get(bsdf.class_name(), bsdf.class_name())
             raise ValueError(
-                f"shape '{shape.id()}' has a '{UNMAPPABLE[kind]}' BSDF, which dsgen cannot map "
+                f"shape '{shape.id()}' has a '{kind}' BSDF with no diffuse lobe, which dsgen "
+                "cannot map "
                 "(its shading reads a diffuse reflectance and a Phong lobe: it would render "
                 "black); expected diffuse, plastic, roughplastic, principled or dsgen_phong"
             )
