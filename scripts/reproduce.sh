@@ -18,9 +18,11 @@ quick)  # 10 train scenes x 8 views at 128 px, 300 steps
     render=(--views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 --shard-size 4)
     train=(--steps 300 --batch-size 8)
     ;;
-cpu)  # 10 train scenes x 50 views at 256 px; noiseless-enough test references; the default recipe
+cpu)  # 10 train scenes x 50 views at 256 px, 256-spp test references; steps to fit the two hours:
+    # ao and aa (u0 8) 64 k, the u0-16 networks, 2 to 3 times slower per step, 32 k
     render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
-    train=(--steps 64000 --batch-size 8 --val-every 2000 --val-batches 64)
+    case "$effect" in ao | aa) steps=64000 ;; *) steps=32000 ;; esac
+    train=(--steps "$steps" --batch-size 8 --val-every 2000 --val-batches 64)
     ;;
 paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
     render=(--views 1000 --test-views 250)
