@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -98,8 +99,14 @@ def effect_result(root: Path, effect: str) -> dict:
                     "ms": t.get("same_time", {}).get("network_ms"),
                 }
             )
+    cfg = json.loads((run / "config.json").read_text())
     return {
         "row": row(run),
+        "trained": {
+            "steps": cfg["steps"],
+            "threads": cfg.get("threads"),
+            "train_min": curve[-1]["train_s"] / 60 if curve and curve[-1]["train_s"] else None,
+        },
         "curve": curve,
         "val_shaders": shaders,
         "time_to_shader_s": None if first is None else setup_s + first["train_s"],
@@ -156,25 +163,30 @@ def _f(v, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
-def markdown(results: dict, head: list[str], commands: list[str]) -> list[str]:
+def markdown(results: dict, head: list[str], commands: list[str], notes: list[str]) -> list[str]:
     lines = [*head, "", "Commands:", "", *[f"    {c}" for c in commands], ""]
     lines += [
         "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
-        "| held-out: network / shader | checkpoint | time to a shader | paper SSIM | paper ms |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| held-out: network / shader | checkpoint | trained | time to a shader | paper SSIM "
+        "| paper ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for effect, r in results.items():
         w, h = r["row"], r["row"]["holdout"]
         held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
-        ttl = r["time_to_shader_s"]
+        ttl, t = r["time_to_shader_s"], r["trained"]
+        threads = {None: "", 0: ", auto threads", 1: ", 1 thread"}.get(
+            t["threads"], f", {t['threads']} threads"
+        )
+        trained = f"{t['steps'] // 1000} k steps{threads}, {_f(t['train_min'], '.0f')} min"
         lines.append(
             f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
             f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
-            f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} "
+            f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
             f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} |"
         )
-    lines += ["", PRODUCTION, ""]
+    lines += ["", *[f"{n}\n" for n in notes], PRODUCTION, ""]
     lines.append(
         "The classic shaders are dsgen's torch implementations, timed on the same device as the "
         "network; a same-time margin on a CPU says nothing of a GPU one. The network is best.pt "
@@ -192,6 +204,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="cpu", help="the make reproduce profile")
     parser.add_argument("--root", type=Path, default=None, help="default data/reproduce/PROFILE")
+    parser.add_argument(
+        "--command",
+        action="append",
+        default=[],
+        metavar="EFFECT=CMD",
+        help="the exact command an effect's row came from, where it was not the plain one",
+    )
+    parser.add_argument(
+        "--note", action="append", default=[], help="a paragraph under the table (what ran beside)"
+    )
     args = parser.parse_args()
     root = args.root or Path(__file__).resolve().parents[1] / "data/reproduce" / args.profile
     runs = sorted(p.name for p in (root / "runs").glob("*") if (p / "eval-test.json").is_file())
@@ -207,14 +229,22 @@ def main() -> None:
     for e, r in results.items():
         plots(e, r, RESULTS)
     head = machine_header(f"Table 1 at the {args.profile} profile")
-    commands = [f"make reproduce EFFECT={e} PROFILE={args.profile}" for e in effects]
-    commands.append(f"cd bench && ../.venv/bin/python bench_table1.py --profile {args.profile}")
-    text = "\n".join(markdown(results, head, commands)) + "\n"
+    bad = [c for c in args.command if c.split("=", 1)[0] not in effects]
+    if bad:
+        print(f"--command {bad[0]!r}: expected EFFECT=CMD for one of {effects}", file=sys.stderr)
+        sys.exit(2)
+    given = dict(c.split("=", 1) for c in args.command)
+    commands = [given.get(e, f"make reproduce EFFECT={e} PROFILE={args.profile}") for e in effects]
+    commands.append(f"cd bench && ../.venv/bin/python {shlex.join(sys.argv)}")
+    text = "\n".join(markdown(results, head, commands, args.note)) + "\n"
     print(text)
     name = f"table1-{args.profile}"
     (RESULTS / f"{name}.md").write_text(text)
     (RESULTS / f"{name}.json").write_text(
-        json.dumps({"header": head, "commands": commands, "results": results}, indent=1)
+        json.dumps(
+            {"header": head, "commands": commands, "notes": args.note, "results": results},
+            indent=1,
+        )
     )
 
 
