@@ -6,41 +6,50 @@
 #   paper: the paper's sizes, for a GPU or a cluster
 # Every step resumes: rerun the same command after an interruption.
 set -euo pipefail
-effect=${1:?usage: reproduce.sh EFFECT quick|cpu|paper}
-profile=${2:-cpu}
-dsgen=${DSGEN:-.venv/bin/dsgen}
-data=${DATA:-data/reproduce/$profile/$effect}
-run=${RUN:-data/reproduce/$profile/runs/$effect}
-holdout=${HOLDOUT:-data/reproduce/$profile/holdout/$effect}
 
-case "$profile" in
-quick)  # 10 train scenes x 8 views at 128 px, 300 steps
-    render=(--views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 --shard-size 4)
-    train=(--steps 300 --batch-size 8)
-    ;;
-cpu)  # 10 train scenes x 50 views at 256 px, 256-spp test references; steps to fit the two hours:
-    # ao and aa (u0 8) 64 k, the u0-16 networks, 2 to 3 times slower per step, 32 k
-    render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
-    case "$effect" in ao | aa) steps=64000 ;; *) steps=32000 ;; esac
-    train=(--steps "$steps" --batch-size 8 --val-every 2000 --val-batches 64)
-    ;;
-paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
-    render=(--views 1000 --test-views 250)
-    train=(--steps 100000 --batch-size 8)
-    ;;
-*)
-    echo "reproduce: unknown profile '$profile'; expected quick, cpu or paper" >&2
-    exit 2
-    ;;
-esac
+# One function, read whole before it runs: bash reads a script as it goes, so editing or
+# pulling this file during a two-hour run would otherwise run whatever lands at its offset
+# (and `exit` on the same line stops it reading on once main returns).
+main() {
+    local effect profile dsgen data run holdout steps render train extra
+    effect=${1:?usage: reproduce.sh EFFECT quick|cpu|paper}
+    profile=${2:-cpu}
+    dsgen=${DSGEN:-.venv/bin/dsgen}
+    data=${DATA:-data/reproduce/$profile/$effect}
+    run=${RUN:-data/reproduce/$profile/runs/$effect}
+    holdout=${HOLDOUT:-data/reproduce/$profile/holdout/$effect}
 
-# The network is chosen on val (best.pt), scored once on the test scenes and once on a held-out
-# set of them rebuilt from other seeds, which nothing was tuned on.
-"$dsgen" render --effect "$effect" "${render[@]}" --out "$data"
-"$dsgen" render --effect "$effect" "${render[@]}" --scenes test --holdout --out "$holdout"
-# TRAIN_ARGS: more train options, e.g. TRAIN_ARGS="--threads 2" for a resume on a quiet machine.
-read -r -a extra <<< "${TRAIN_ARGS:-}"
-"$dsgen" train "$data" --out "$run" "${train[@]}" "${extra[@]}" --resume
-"$dsgen" evaluate "$run" "$data" --split test --baseline all --same-time --device auto
-"$dsgen" evaluate "$run" "$holdout" --split test --baseline all --same-time --device auto
-"$dsgen" report "$run"
+    case "$profile" in
+    quick)  # 10 train scenes x 8 views at 128 px, 300 steps
+        render=(--views 8 --test-views 4 --res 128 --spp 32 --test-spp 128 --shard-size 4)
+        train=(--steps 300 --batch-size 8)
+        ;;
+    cpu)  # 10 train scenes x 50 views at 256 px, 256-spp test references; steps fit two hours:
+        # ao and aa (u0 8) 64 k, the u0-16 networks, 2 to 3 times slower per step, 32 k
+        render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
+        case "$effect" in ao | aa) steps=64000 ;; *) steps=32000 ;; esac
+        train=(--steps "$steps" --batch-size 8 --val-every 2000 --val-batches 64)
+        ;;
+    paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
+        render=(--views 1000 --test-views 250)
+        train=(--steps 100000 --batch-size 8)
+        ;;
+    *)
+        echo "reproduce: unknown profile '$profile'; expected quick, cpu or paper" >&2
+        exit 2
+        ;;
+    esac
+
+    # The network is chosen on val (best.pt), scored once on the test scenes and once on a held-out
+    # set of them rebuilt from other seeds, which nothing was tuned on.
+    "$dsgen" render --effect "$effect" "${render[@]}" --out "$data"
+    "$dsgen" render --effect "$effect" "${render[@]}" --scenes test --holdout --out "$holdout"
+    # TRAIN_ARGS: more train options, e.g. TRAIN_ARGS="--threads 2" for a resume on a quiet machine.
+    read -r -a extra <<< "${TRAIN_ARGS:-}"
+    "$dsgen" train "$data" --out "$run" "${train[@]}" "${extra[@]}" --resume
+    "$dsgen" evaluate "$run" "$data" --split test --baseline all --same-time --device auto
+    "$dsgen" evaluate "$run" "$holdout" --split test --baseline all --same-time --device auto
+    "$dsgen" report "$run"
+}
+
+main "$@"; exit
