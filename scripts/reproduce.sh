@@ -7,8 +7,8 @@
 # Every step resumes: rerun the same command after an interruption.
 set -euo pipefail
 
-# One function, read whole before it runs: bash reads a script as it goes, so editing or
-# pulling this file during a two-hour run would otherwise run whatever lands at its offset
+# One function, read whole before it runs: bash reads a script as it goes, so an editor saving
+# this file in place during a two-hour run would otherwise run whatever lands at its offset
 # (and `exit` on the same line stops it reading on once main returns).
 main() {
     local effect profile dsgen data run holdout steps render train extra
