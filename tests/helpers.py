@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -111,3 +112,9 @@ def crate_recipe(folder) -> Path:
         "crate.stl": trimesh.Trimesh(crate.vertices, crate.faces),
     }
     return write_recipe(folder, "aug", "train", meshes)
+
+
+def as_in_a_terminal() -> None:
+    """SIGINT as a terminal's foreground command has it: a test run that was itself started in
+    the background of a script (`cmd &`) has SIGINT ignored, and a child keeps that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -21,7 +21,7 @@ from PIL import Image
 
 from dsgen.storage import manifest
 from tests.datasets.test_capture import rendered
-from tests.helpers import ball, ground, write_recipe
+from tests.helpers import as_in_a_terminal, ball, ground, write_recipe
 from tests.test_safety import TINY, base, cli, one_line_error, recipes, second, snapshot, trained
 
 pytestmark = pytest.mark.heavy  # its fixtures (test_safety's, test_capture's) render and train
@@ -193,7 +193,12 @@ def test_a_stop_signal_at_any_instant_of_start_up_stops_cleanly(base, second, tm
     code = {signal.SIGTERM: 143, signal.SIGINT: 130}[sig]
     for delay in (0.15, 0.3, 0.8, 1.5):
         out = tmp_path / f"m{delay}"
-        p = subprocess.Popen([*command, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        p = subprocess.Popen(
+            [*command, str(out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            preexec_fn=as_in_a_terminal,
+        )
         time.sleep(delay)
         p.send_signal(sig)
         stdout, stderr = p.communicate(timeout=120)

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from dsgen.storage.shards import read_samples, salvage
+from tests.helpers import as_in_a_terminal
 
 pytestmark = pytest.mark.heavy  # each test signals or kills real render and train processes
 
@@ -29,11 +30,11 @@ RENDER = ["render", "--effect", "ao", "--scenes", "courtyard", "--views", "6", "
 SHARD = "train/courtyard-000000.tar"
 
 
-def dsgen(*args, env=None, **kw) -> subprocess.Popen:
+def dsgen(*args, env=None, sigint=as_in_a_terminal, **kw) -> subprocess.Popen:
     env = {**os.environ, "DSGEN_PROGRESS_SECONDS": "0", **(env or {})}
     return subprocess.Popen([sys.executable, "-m", "dsgen", *map(str, args)], cwd=ROOT,
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            **kw)  # fmt: skip
+                            preexec_fn=sigint, **kw)  # fmt: skip
 
 
 def run(*args) -> subprocess.CompletedProcess:
@@ -103,6 +104,21 @@ def test_a_stopped_render_resumes_inside_its_shard(want, tmp_path, sig, code, k)
     assert f"rendered {6 - done} views" in again.stdout  # only the missing ones
     assert files(out) == files(want)
     assert not list(out.rglob("*.tmp"))
+
+
+def test_a_background_render_keeps_sigint_ignored(want, tmp_path):
+    """A render started in the background of a script (SIGINT ignored, as `cmd &` leaves it) is
+    not stopped by a Ctrl-C meant for the script's terminal: it ends its work, exit 0."""
+    out = tmp_path / "bg"
+    ignored = lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)  # noqa: E731
+    p = dsgen(*RENDER, "--out", out, sigint=ignored)
+    for line in p.stderr:
+        if " 1/6 views" in line:
+            p.send_signal(signal.SIGINT)
+            break
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    assert files(out) == files(want)
 
 
 def test_cut_temporaries_are_truncated_to_their_good_samples(want, tmp_path):
