@@ -224,15 +224,15 @@ def main() -> None:
             file=sys.stderr,
         )
         sys.exit(2)
+    bad = [c for c in args.command if c.split("=", 1)[0] not in effects]
+    if bad:
+        print(f"--command {bad[0]!r}: expected EFFECT=CMD for one of {effects}", file=sys.stderr)
+        sys.exit(2)
     results = {e: effect_result(root, e) for e in effects}
     RESULTS.mkdir(exist_ok=True)
     for e, r in results.items():
         plots(e, r, RESULTS)
     head = machine_header(f"Table 1 at the {args.profile} profile")
-    bad = [c for c in args.command if c.split("=", 1)[0] not in effects]
-    if bad:
-        print(f"--command {bad[0]!r}: expected EFFECT=CMD for one of {effects}", file=sys.stderr)
-        sys.exit(2)
     given = dict(c.split("=", 1) for c in args.command)
     commands = [given.get(e, f"make reproduce EFFECT={e} PROFILE={args.profile}") for e in effects]
     commands.append(f"cd bench && ../.venv/bin/python {shlex.join(sys.argv)}")

@@ -56,3 +56,14 @@ def test_bench_table1_refuses_a_root_without_evaluated_runs_in_one_line(tmp_path
     assert got.returncode == 2 and got.stdout == ""
     (line,) = got.stderr.splitlines()
     assert str(tmp_path) in line and "no evaluated runs" in line
+
+
+def test_bench_table1_refuses_a_command_for_no_evaluated_effect_before_any_work(tmp_path):
+    run_dir = tmp_path / "runs" / "ao"
+    run_dir.mkdir(parents=True)
+    (run_dir / "eval-test.json").write_text("{}")  # read only after the arguments are checked
+    got = run("--root", str(tmp_path), "--command", "gi=make reproduce", script="bench_table1.py")
+    assert got.returncode == 2 and got.stdout == ""
+    (line,) = got.stderr.splitlines()
+    assert "--command 'gi=make reproduce'" in line and "['ao']" in line
+    assert sorted(p.name for p in run_dir.iterdir()) == ["eval-test.json"]
