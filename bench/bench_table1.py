@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -19,7 +20,7 @@ from bench_sampler import RESULTS, machine_header
 
 from dsgen.assess.evaluate import method, score_baseline
 from dsgen.assess.report import PAPER, row
-from dsgen.learn.runs import load_model
+from dsgen.learn.runs import load_model, read_config
 from dsgen.storage import manifest
 
 PRODUCTION = (
@@ -77,6 +78,13 @@ def ladder_points(ds: Path, table: dict) -> dict[str, list[dict]]:
     return out
 
 
+def width_runs(runs: Path, effect: str) -> list[Path]:
+    """The effect's run and its runs at other widths (`<effect>-u0<N>`), not another effect's
+    whose name starts alike (do and dof)."""
+    pattern = re.compile(rf"{re.escape(effect)}(-u0\d+)?")
+    return sorted(p for p in runs.iterdir() if p.is_dir() and pattern.fullmatch(p.name))
+
+
 def effect_result(root: Path, effect: str) -> dict:
     run, ds = root / "runs" / effect, root / effect
     table = json.loads((run / "eval-test.json").read_text())
@@ -87,7 +95,7 @@ def effect_result(root: Path, effect: str) -> dict:
     holdout = root / "holdout" / effect
     setup_s = render_s(ds) + (render_s(holdout) if holdout.is_dir() else 0.0)
     widths = []
-    for other in sorted((root / "runs").glob(f"{effect}*")):
+    for other in width_runs(root / "runs", effect):
         if (other / "eval-test.json").is_file():
             t = json.loads((other / "eval-test.json").read_text())
             net = load_model(other)
@@ -99,12 +107,12 @@ def effect_result(root: Path, effect: str) -> dict:
                     "ms": t.get("same_time", {}).get("network_ms"),
                 }
             )
-    cfg = json.loads((run / "config.json").read_text())
+    cfg = read_config(run)
     return {
         "row": row(run),
         "trained": {
-            "steps": cfg["steps"],
-            "threads": cfg.get("threads"),
+            "steps": cfg.steps,
+            "threads": cfg.threads,
             "train_min": curve[-1]["train_s"] / 60 if curve and curve[-1]["train_s"] else None,
         },
         "curve": curve,

@@ -67,3 +67,15 @@ def test_bench_table1_refuses_a_command_for_no_evaluated_effect_before_any_work(
     (line,) = got.stderr.splitlines()
     assert "--command 'gi=make reproduce'" in line and "['ao']" in line
     assert sorted(p.name for p in run_dir.iterdir()) == ["eval-test.json"]
+
+
+def test_bench_table1_counts_an_effects_widths_but_not_an_effect_named_alike(tmp_path, monkeypatch):
+    """runs/do-u08 is a do width; runs/dof (another effect) and runs/do-old are not."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import width_runs
+
+    for name in ("do", "do-u08", "do-u032", "dof", "dof-u08", "do-old", "gi"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "do-u016").write_text("a file, not a run")
+    assert [p.name for p in width_runs(tmp_path, "do")] == ["do", "do-u032", "do-u08"]
+    assert [p.name for p in width_runs(tmp_path, "dof")] == ["dof", "dof-u08"]

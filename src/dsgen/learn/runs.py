@@ -53,6 +53,15 @@ def saved_config(d: dict, run: Path) -> TrainConfig:
     return dataclasses.replace(cfg, data=os.path.normpath(Path(run) / cfg.data))
 
 
+def read_config(run: Path) -> TrainConfig:
+    """A run folder's config.json as a TrainConfig; one clear error if it is not a run config."""
+    path = Path(run) / CONFIG
+    try:
+        return saved_config(json.loads(path.read_text()), run)
+    except (json.JSONDecodeError, TypeError, UnicodeDecodeError) as e:
+        raise ValueError(f"'{path}' is not a dsgen run config ({e})") from e
+
+
 def stored(cfg: TrainConfig, run: Path) -> dict:
     """A config as config.json and checkpoints store it: the data set's path relative to the
     run folder, so that moving both together keeps it right."""

@@ -39,10 +39,10 @@ from dsgen.learn.runs import (
     check_effect,
     load_checkpoint,
     load_weights,
+    read_config,
     resolved,
     run_info,
     save_checkpoint,
-    saved_config,
     stored,
 )
 from dsgen.progress import Bar
@@ -153,10 +153,7 @@ def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, manifest.Mani
     if saved.exists() and not resume:
         raise ValueError(f"'{run}' holds a run already; pass --resume or choose another --out")
     if saved.exists():
-        try:
-            old = saved_config(json.loads(saved.read_text()), run)
-        except (json.JSONDecodeError, TypeError) as e:
-            raise ValueError(f"'{saved}' is not a dsgen run config ({e})") from e
+        old = read_config(run)
         cfg = resumed(cfg, old)
         if cfg.threads == 0:  # the count it trained with: the same floats as uninterrupted
             cfg = dataclasses.replace(cfg, threads=old.threads)
