@@ -491,7 +491,7 @@ def stats_cmd(
 @errors
 def merge_cmd(
     datasets: Annotated[
-        list[Path], typer.Argument(help="Data set folders of one effect.", metavar="DATA...")
+        list[Path], typer.Argument(help="Data set folders of one effect.", metavar="DATA")
     ],
     out: Annotated[Path, opt("The merged data set folder (new or empty).")],
 ):
@@ -683,7 +683,7 @@ def baselines_cmd():
 @errors
 def report_cmd(
     runs: Annotated[
-        list[Path], typer.Argument(help="Training run folders, evaluated.", metavar="RUN...")
+        list[Path], typer.Argument(help="Training run folders, evaluated.", metavar="RUN")
     ],
     split: Annotated[Split, opt("The evaluated split.")] = "test",
 ):
@@ -699,7 +699,7 @@ def report_cmd(
 def shade_cmd(
     run: Annotated[Path, typer.Argument(help="A training run folder.")],
     attrs: Annotated[
-        list[Path], typer.Argument(help="Samples' <key>.attrs.exr files.", metavar="ATTRS...")
+        list[Path], typer.Argument(help="Samples' <key>.attrs.exr files.", metavar="ATTRS")
     ],
     out: Annotated[
         Path,
