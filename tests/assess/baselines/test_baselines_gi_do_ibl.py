@@ -272,7 +272,7 @@ def test_ssdo_near_a_wall_darkens_as_its_sampling_predicts(tmp_path, steps):
     than AO); stratified steps find it almost surely, converging to the AO closed form."""
     path = write_map(tmp_path, np.full((32, 64, 3), 2.0))
     frame, floor, d = floor_wall(effect_params={"envmap": path, "radius": 1.0})
-    p = ssdo.SSDOParams(samples=96 // steps, steps=steps, resolution=32)
+    p = ssdo.SSDOParams(samples=96 // steps, steps=steps, resolution=32, blur=0)  # raw
     out = ssdo.shade(frame, p)[0, 0] / 2.0
     dist = d[floor].numpy()
     sel = dist < 1.05
@@ -349,7 +349,7 @@ def test_ssgi_floor_by_a_lit_wall_matches_the_form_factor(directions, steps, edg
     frame, floor, d = floor_wall(effect_params={"radius": R})
     wall = frame["Nw"][:, 0] < -0.5
     frame.buffers["Ldiff"] = wall[:, None].float().expand(-1, 3, -1, -1) * 0.8
-    out = ssgi.shade(frame, ssgi.SSGIParams(directions=directions, steps=steps))
+    out = ssgi.shade(frame, ssgi.SSGIParams(directions=directions, steps=steps, blur=0))
     dist = d[floor].numpy()
     expected = 0.8 * (1 - np.array([ao_closed_form(x, R, "cosine") for x in dist]))
     for (lo, hi), got, want in binned(out[0, 1][floor], expected, dist, edges):
@@ -380,3 +380,43 @@ def test_ssgi_is_linear_in_light_and_batch_independent():
         frame.effect_params,
     )
     torch.testing.assert_close(ssgi.shade(pair, p), torch.cat([one, 2 * one]))
+
+
+# ---- the blur over ssdo's and ssgi's per-pixel-rotated estimates
+
+
+def test_the_blur_brings_the_cheapest_ssdo_and_ssgi_towards_their_expectation(tmp_path):
+    """One direction (ssdo) or 2 x 2 points (ssgi) per pixel, rotated by noise, are the cheapest
+    same-time rungs: the default blur halves their mean error on a floor beside a wall, against
+    what the estimators converge to (measured: ssdo 0.121 -> 0.054, ssgi 0.206 -> 0.050)."""
+    path = write_map(tmp_path, np.full((32, 64, 3), 2.0))
+    frame, floor, d = floor_wall(effect_params={"envmap": path, "radius": 1.0})
+    sel = floor & (d > 0.15) & (d < 1.05)
+    expected = torch.from_numpy(2.0 * marched_visibility(d[sel].numpy(), 1.0, 1)).float()
+
+    def do_error(blur: int) -> float:
+        out = ssdo.shade(frame, ssdo.SSDOParams(samples=1, resolution=32, blur=blur))
+        return float((out[0, 0][sel] - expected).abs().mean())
+
+    assert ssdo.SSDOParams.blur > 0
+    assert do_error(ssdo.SSDOParams.blur) < 0.5 * do_error(0)
+
+    R = 2.0
+    frame, floor, d = floor_wall(effect_params={"radius": R})
+    wall = frame["Nw"][:, 0] < -0.5
+    frame.buffers["Ldiff"] = wall[:, None].float().expand(-1, 3, -1, -1) * 0.8
+    sel = floor & (d > 0.3) & (d < 1.5)
+    bounce = [0.8 * (1 - ao_closed_form(x, R, "cosine")) for x in d[sel].numpy()]
+
+    def gi_error(blur: int) -> float:
+        out = ssgi.shade(frame, ssgi.SSGIParams(directions=2, steps=2, blur=blur))
+        return float((out[0, 1][sel] - torch.tensor(bounce)).abs().mean())
+
+    assert ssgi.SSGIParams.blur > 0
+    assert gi_error(ssgi.SSGIParams.blur) < 0.5 * gi_error(0)
+
+
+@pytest.mark.parametrize("spec", [ssdo.SPEC, ssgi.SPEC], ids=lambda s: s.name)
+def test_ssdo_and_ssgi_refuse_a_negative_blur(spec):
+    with pytest.raises(ValueError, match=f"{spec.name}: blur must be >= 0"):
+        spec.params(blur=-1)

@@ -8,7 +8,8 @@ estimate is the plain mean of V * Le. Le is read from the map prefiltered by a P
 solid angle one sample stands for (2 pi / samples, i.e. exponent samples - 1), so that a small
 sun spreads over the directions that sample it instead of being missed or hit at full power.
 The depth test uses the hiding pixel's tangent plane (Ps, Ns) where the sample's own camera ray
-crosses it, so a flat receiver never hides its own samples.
+crosses it, so a flat receiver never hides its own samples. The per-pixel-rotated estimate is
+then denoised by a geometry-aware blur (`blur`), as RGS09 filter their interleaved samples.
 """
 
 from __future__ import annotations
@@ -35,10 +36,15 @@ class SSDOParams:
     """Read Le from the map blurred to one sample's solid angle; off: the full-resolution map."""
     resolution: int = 128
     """Most rows of the prefiltered map."""
+    blur: int = 2
+    """Radius in pixels of the geometry-aware denoise over the per-pixel-rotated estimate, as
+    RGS09 filter their interleaved samples; 0: the raw estimate."""
 
     def __post_init__(self):
         if self.samples < 1 or self.steps < 1:
             raise ValueError(f"samples and steps must be >= 1, got {self.samples}, {self.steps}")
+        if self.blur < 0:
+            raise ValueError(f"ssdo: blur must be >= 0, got {self.blur}")
 
 
 def tangent_frame(n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -113,7 +119,7 @@ def shade(frame: Frame, p: SSDOParams) -> torch.Tensor:
             t = do.radius * (j + jitter) / p.steps
             free &= ~hidden(stack, frame.K, P, P + t * d, do.radius)[0]
         acc = acc + free[:, None] * lookup(image, common.camera_to_world(d, frame.to_world))
-    return acc / p.samples * frame.mask
+    return common.depth_aware_blur(acc / p.samples, P, Ns, frame.mask, p.blur) * frame.mask
 
 
 SPEC = BaselineSpec(
@@ -126,8 +132,10 @@ SPEC = BaselineSpec(
     params=SSDOParams,
     shade=shade,
     reads=("Ps", "Ns", "mask"),
-    presets={"paper": {"samples": 100}},
-    ladder=(
+    presets={"paper": {"samples": 100}, "raw": {"blur": 0}},
+    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
+        {"samples": 1, "blur": 0},
+        {"samples": 1, "blur": 1},
         {"samples": 1},
         {"samples": 2},
         {"samples": 4},

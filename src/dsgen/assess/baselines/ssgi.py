@@ -12,7 +12,8 @@ to the receiver and everything the camera sees only partly). Each direction gets
 stratified along it; its sender is the one hiding the first hidden point. A sender d away is
 found with probability min(1, steps (1 - d / radius)) (a point must land behind it), which is
 divided out, up to `max_weight`. Senders are assumed thick: what hides behind the depth buffer
-is taken to be the visible surface in front of it, as in RGS09.
+is taken to be the visible surface in front of it, as in RGS09, and the per-pixel-rotated
+estimate is denoised by a geometry-aware blur (`blur`), as RGS09 filter theirs.
 """
 
 from __future__ import annotations
@@ -39,12 +40,17 @@ class SSGIParams:
     """Sample points per direction (the paper's same-time setting: a 12 x 12 pattern)."""
     max_weight: float = 4.0
     """Most a found sender is scaled by to undo its chance of being missed (1: never)."""
+    blur: int = 2
+    """Radius in pixels of the geometry-aware denoise over the per-pixel-rotated estimate, as
+    RGS09 filter their interleaved samples; 0: the raw estimate."""
 
     def __post_init__(self):
         if self.directions < 1 or self.steps < 1:
             raise ValueError(f"directions and steps must be >= 1, got {self}")
         if not self.max_weight >= 1:
             raise ValueError(f"max_weight must be >= 1, got {self.max_weight}")
+        if self.blur < 0:
+            raise ValueError(f"ssgi: blur must be >= 0, got {self.blur}")
 
 
 def shade(frame: Frame, p: SSGIParams) -> torch.Tensor:
@@ -76,7 +82,7 @@ def shade(frame: Frame, p: SSGIParams) -> torch.Tensor:
             chance = (p.steps * (1 - dist / radius)).clamp(1 / p.max_weight, 1.0)
             weight = torch.where(sends, 1 / chance, 0.0)
             acc = acc + weight[:, None] * at[:, 7:10]
-    return acc / p.directions * frame.mask
+    return common.depth_aware_blur(acc / p.directions, P, Ns, frame.mask, p.blur) * frame.mask
 
 
 SPEC = BaselineSpec(
@@ -89,8 +95,10 @@ SPEC = BaselineSpec(
     params=SSGIParams,
     shade=shade,
     reads=("Ps", "Ns", "Ldiff", "mask"),
-    presets={"paper": {"directions": 12, "steps": 12}},
-    ladder=(
+    presets={"paper": {"directions": 12, "steps": 12}, "raw": {"blur": 0}},
+    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
+        {"directions": 2, "steps": 2, "blur": 0},
+        {"directions": 2, "steps": 2, "blur": 1},
         {"directions": 2, "steps": 2},
         {"directions": 2, "steps": 4},
         {"directions": 4, "steps": 4},
