@@ -10,6 +10,8 @@ and the PNGs beside them. Runs at other widths are found as runs/<effect>-u0<N>.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import json
 import re
 import shlex
@@ -18,9 +20,14 @@ from pathlib import Path
 
 from bench_sampler import RESULTS, machine_header
 
-from dsgen.assess.evaluate import method, score_baseline
+from dsgen import threads
+from dsgen.assess import timing
+from dsgen.assess.baselines.base import Frame
+from dsgen.assess.evaluate import Method, method, score_baseline
 from dsgen.assess.report import PAPER, row
-from dsgen.learn.runs import load_model, read_config
+from dsgen.learn.config import pick_device
+from dsgen.learn.loader import ShardDataset
+from dsgen.learn.runs import Trained, load_model, read_config
 from dsgen.storage import manifest
 
 PRODUCTION = (
@@ -63,19 +70,45 @@ def same_time_val(ds: Path, table: dict) -> dict[str, float]:
     return out
 
 
-def ladder_points(ds: Path, table: dict) -> dict[str, list[dict]]:
-    """Test SSIM of every timed rung of every shader's ladder, with its ms."""
+def quality_time(
+    ds: Path, table: dict, nets: dict[str, Trained], reach: float, rounds: int, device: str
+) -> tuple[dict[str, list[dict]], dict[str, float]]:
+    """Every rung of every evaluated shader's ladder up to the first `reach` times the network's
+    time, and the network at each width, timed side by side (interleaved rounds, medians) on a
+    test view at 768 x 512; each rung scored on the test split. ({shader: [{params, ms, ssim}]},
+    {run: ms})."""
     meta = manifest.read(ds)
-    out = {}
-    for name, chosen in table.get("same_time", {}).get("methods", {}).items():
-        points = []
-        for rung in chosen["ladder"]:
-            params = {**chosen["params"], **rung["params"]}
-            m = method(name, meta, params)
-            ssim = score_baseline(ds, "test", m)["overall"][f"{name}_ssim"]
-            points.append({"params": rung["params"], "ms": rung["ms"], "ssim": ssim})
-        out[name] = points
-    return out
+    _, arrays, _, info = next(iter(ShardDataset(ds, "test", loop=False, shuffle=0).samples()))
+    dev = pick_device(device)
+    frame = timing.resize_frame(Frame.of([(arrays, info)], meta.config["params"], dev))
+    fns = {
+        f"net:{run}": timing.network_pass(n.model, n.layout.in_channels, n.layout.per_frame, dev)
+        for run, n in nets.items()
+    }
+    budget = reach * timing.time_ms(next(iter(fns.values())), dev, repeats=1)
+    rungs: dict[str, list[tuple[dict, Method]]] = {}
+    for name in table.get("same_time", {}).get("methods", {}):
+        base = method(name, meta)
+        rungs[name] = []
+        for rung in base.spec.ladder:
+            m = Method(base.spec, dataclasses.replace(base.params, **rung))
+            rungs[name].append((rung, m))
+            fns[f"{name}:{len(rungs[name])}"] = functools.partial(m.spec.shade, frame, m.params)
+            if timing.time_ms(fns[f"{name}:{len(rungs[name])}"], dev, repeats=1) > budget:
+                break
+    ms = timing.interleaved_ms(fns, dev, rounds)
+    ladders = {
+        name: [
+            {
+                "params": rung,
+                "ms": ms[f"{name}:{i}"],
+                "ssim": score_baseline(ds, "test", m, device=device)["overall"][f"{name}_ssim"],
+            }
+            for i, (rung, m) in enumerate(found, 1)
+        ]
+        for name, found in rungs.items()
+    }
+    return ladders, {run: ms[f"net:{run}"] for run in nets}
 
 
 def width_runs(runs: Path, effect: str) -> list[Path]:
@@ -85,7 +118,7 @@ def width_runs(runs: Path, effect: str) -> list[Path]:
     return sorted(p for p in runs.iterdir() if p.is_dir() and pattern.fullmatch(p.name))
 
 
-def effect_result(root: Path, effect: str) -> dict:
+def effect_result(root: Path, effect: str, reach: float, rounds: int, device: str) -> dict:
     run, ds = root / "runs" / effect, root / effect
     table = json.loads((run / "eval-test.json").read_text())
     curve = val_curve(run)
@@ -94,19 +127,20 @@ def effect_result(root: Path, effect: str) -> dict:
     first = next((c for c in curve if best is not None and c["ssim"] > best), None)
     holdout = root / "holdout" / effect
     setup_s = render_s(ds) + (render_s(holdout) if holdout.is_dir() else 0.0)
-    widths = []
-    for other in width_runs(root / "runs", effect):
-        if (other / "eval-test.json").is_file():
-            t = json.loads((other / "eval-test.json").read_text())
-            net = load_model(other)
-            widths.append(
-                {
-                    "run": other.name,
-                    "u0": net.cfg.u0,
-                    "ssim": t["overall"]["ssim"],
-                    "ms": t.get("same_time", {}).get("network_ms"),
-                }
-            )
+    evaluated = [p for p in width_runs(root / "runs", effect) if (p / "eval-test.json").is_file()]
+    nets = {p.name: load_model(p) for p in [run, *(p for p in evaluated if p != run)]}
+    ladders, net_ms = quality_time(ds, table, nets, reach, rounds, device)
+    widths = [
+        {
+            "run": name,
+            "u0": net.cfg.u0,
+            "ssim": json.loads((root / "runs" / name / "eval-test.json").read_text())["overall"][
+                "ssim"
+            ],
+            "ms": net_ms[name],
+        }
+        for name, net in nets.items()
+    ]
     cfg = read_config(run)
     return {
         "row": row(run),
@@ -120,7 +154,7 @@ def effect_result(root: Path, effect: str) -> dict:
         "time_to_shader_s": None if first is None else setup_s + first["train_s"],
         "render_s": setup_s,
         "first_win_step": None if first is None else first["step"],
-        "ladders": ladder_points(ds, table),
+        "ladders": ladders,
         "widths": widths,
     }
 
@@ -171,7 +205,9 @@ def _f(v, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
-def markdown(results: dict, head: list[str], commands: list[str], notes: list[str]) -> list[str]:
+def markdown(
+    results: dict, head: list[str], commands: list[str], notes: list[str], plotted: str
+) -> list[str]:
     lines = [*head, "", "Commands:", "", *[f"    {c}" for c in commands], ""]
     lines += [
         "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
@@ -200,7 +236,8 @@ def markdown(results: dict, head: list[str], commands: list[str], notes: list[st
         "network; a same-time margin on a CPU says nothing of a GPU one. The network is best.pt "
         "(lowest val DSSIM), scored once on test and once on the held-out set. Time to a shader: "
         "the views' render seconds (data set and held-out set, summed per view) plus the "
-        "training seconds to the first validation beating the best same-time shader on val."
+        "training seconds to the first validation beating the best same-time shader on val. "
+        f"{plotted}"
     )
     for effect in results:
         lines += ["", f"![{effect} learning curves](table1-{effect}-curves.png)"]
@@ -222,7 +259,30 @@ def main() -> None:
     parser.add_argument(
         "--note", action="append", default=[], help="a paragraph under the table (what ran beside)"
     )
+    parser.add_argument(
+        "--reach",
+        type=float,
+        default=8.0,
+        help="the quality-time plots time each ladder up to this many times the network's time",
+    )
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
+    parser.add_argument(
+        "--device", choices=("auto", "cpu", "cuda"), default="auto", help="where to time and score"
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch threads for the plots' timings (0: dsgen's choice)",
+    )
     args = parser.parse_args()
+    if not args.reach >= 1 or args.rounds < 1 or args.threads < 0:
+        print(
+            f"--reach {args.reach}, --rounds {args.rounds}, --threads {args.threads}: expected "
+            "reach >= 1, rounds >= 1, threads >= 0",
+            file=sys.stderr,
+        )
+        sys.exit(2)
     root = args.root or Path(__file__).resolve().parents[1] / "data/reproduce" / args.profile
     runs = sorted(p.name for p in (root / "runs").glob("*") if (p / "eval-test.json").is_file())
     effects = [e for e in runs if e in PAPER]
@@ -236,7 +296,11 @@ def main() -> None:
     if bad:
         print(f"--command {bad[0]!r}: expected EFFECT=CMD for one of {effects}", file=sys.stderr)
         sys.exit(2)
-    results = {e: effect_result(root, e) for e in effects}
+    with threads.using(args.threads) as choice:
+        print(
+            f"bench_table1: timing at {choice.threads} threads ({choice.reason})", file=sys.stderr
+        )
+        results = {e: effect_result(root, e, args.reach, args.rounds, args.device) for e in effects}
     RESULTS.mkdir(exist_ok=True)
     for e, r in results.items():
         plots(e, r, RESULTS)
@@ -244,13 +308,25 @@ def main() -> None:
     given = dict(c.split("=", 1) for c in args.command)
     commands = [given.get(e, f"make reproduce EFFECT={e} PROFILE={args.profile}") for e in effects]
     commands.append(f"cd bench && ../.venv/bin/python {shlex.join(sys.argv)}")
-    text = "\n".join(markdown(results, head, commands, args.note)) + "\n"
+    plotted = (
+        "The quality-time plots time every ladder rung up to the first over "
+        f"{args.reach:g} times the network's time, and the network at each width, side by side "
+        f"in this run ({args.rounds} interleaved rounds, medians, {choice.threads} threads, "
+        f"{choice.reason}); the table's ms are evaluate's same-time walk."
+    )
+    text = "\n".join(markdown(results, head, commands, args.note, plotted)) + "\n"
     print(text)
     name = f"table1-{args.profile}"
     (RESULTS / f"{name}.md").write_text(text)
     (RESULTS / f"{name}.json").write_text(
         json.dumps(
-            {"header": head, "commands": commands, "notes": args.note, "results": results},
+            {
+                "header": head,
+                "commands": commands,
+                "notes": args.note,
+                "plotted": plotted,
+                "results": results,
+            },
             indent=1,
         )
     )

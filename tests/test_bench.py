@@ -58,6 +58,14 @@ def test_bench_table1_refuses_a_root_without_evaluated_runs_in_one_line(tmp_path
     assert str(tmp_path) in line and "no evaluated runs" in line
 
 
+def test_bench_table1_refuses_a_reach_below_one_before_any_work(tmp_path):
+    got = run("--root", str(tmp_path), "--reach", "0.5", script="bench_table1.py")
+    assert got.returncode == 2 and got.stdout == ""
+    (line,) = got.stderr.splitlines()
+    assert "--reach 0.5" in line and "expected reach >= 1" in line
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_bench_table1_refuses_a_command_for_no_evaluated_effect_before_any_work(tmp_path):
     run_dir = tmp_path / "runs" / "ao"
     run_dir.mkdir(parents=True)

@@ -87,6 +87,22 @@ def _once(fn: Callable[[], object], sync: Callable[[], object]) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
+def interleaved_ms(
+    fns: dict[str, Callable[[], object]], device: torch.device, rounds: int = ROUNDS
+) -> dict[str, float]:
+    """Each call's median time in ms over `rounds` rounds that run every call once in turn,
+    after one warm-up each: a change in the machine's load touches all of them alike."""
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    with torch.no_grad():
+        for fn in fns.values():
+            _once(fn, sync)
+        for _ in range(rounds):
+            for name, fn in fns.items():
+                times[name].append(_once(fn, sync))
+    return {name: statistics.median(t) for name, t in times.items()}
+
+
 def same_time(
     network: Callable[[], object],
     methods: dict[str, tuple[BaselineSpec, DataclassInstance]],

@@ -209,6 +209,23 @@ def test_same_time_takes_medians_of_interleaved_rounds(test_sets):
     assert got["busy_cores"] >= 0
 
 
+def test_interleaved_timing_runs_each_call_once_per_round_and_takes_medians():
+    """Calls alternate round by round after one warm-up each; one slow call moves no median."""
+    order: list[str] = []
+    pauses = {"a": iter([5, 5, 300, 5]), "b": iter([20] * 4)}
+
+    def call(name: str):
+        def fn():
+            order.append(name)
+            time.sleep(next(pauses[name]) / 1e3)
+
+        return fn
+
+    got = timing.interleaved_ms({"a": call("a"), "b": call("b")}, torch.device("cpu"), rounds=3)
+    assert order == ["a", "b"] * 4
+    assert 5 <= got["a"] < 30 and 20 <= got["b"] < 45, got
+
+
 def test_timing_frame_keeps_positions_on_their_pixels(test_sets):
     frame, _ = _frame(test_sets["ao"], 1)
     big = timing.resize_frame(frame)
