@@ -453,7 +453,11 @@ def tars_and_manifest(folder: Path) -> dict:
     return out
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+SEEDS = [0, *(pytest.param(seed, marks=pytest.mark.slow) for seed in (1, 2))]
+"""Kill points drawn by seed: the first in the CI gate, the others with -m slow."""
+
+
+@pytest.mark.parametrize("seed", SEEDS[:2])
 def test_render_killed_anywhere_then_rerun_equals_an_uninterrupted_one(
     seed, recipes, base, tmp_path
 ):
@@ -466,7 +470,7 @@ def test_render_killed_anywhere_then_rerun_equals_an_uninterrupted_one(
     assert not list(out.rglob("*.tmp"))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", SEEDS)
 def test_augment_and_merge_killed_anywhere_then_rerun_equal_uninterrupted_ones(
     seed, base, second, tmp_path
 ):
@@ -509,7 +513,7 @@ def uninterrupted(base, tmp_path_factory) -> Path:
     return run
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", SEEDS)
 def test_train_killed_anywhere_then_resumed_equals_an_uninterrupted_run(
     seed, base, uninterrupted, tmp_path
 ):

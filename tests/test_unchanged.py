@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 import torch
 
-pytestmark = pytest.mark.heavy  # two source trees render, augment and train
+# two source trees render, augment and train: a check of the house moves, run with -m slow
+pytestmark = [pytest.mark.heavy, pytest.mark.slow]
 
 BEFORE = "6ccbfa1f28a04c7cc7ab03f6392a006f1cd2fbbe"
 """The last revision before datasets/, learn/ and assess/ (and the typed manifest) existed."""

@@ -78,8 +78,15 @@ def stale_name(shard: Path) -> Path:
     )
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-@pytest.mark.parametrize("k", [1, 3])
+@pytest.mark.parametrize(
+    "sig, code, k",
+    [
+        (signal.SIGINT, 130, 1),
+        (signal.SIGTERM, 143, 3),
+        pytest.param(signal.SIGINT, 130, 3, marks=pytest.mark.slow),
+        pytest.param(signal.SIGTERM, 143, 1, marks=pytest.mark.slow),
+    ],
+)
 def test_a_stopped_render_resumes_inside_its_shard(want, tmp_path, sig, code, k):
     out = tmp_path / "got"
     p = dsgen(*RENDER, "--out", out)
@@ -221,7 +228,12 @@ STOPS = {
 it: Ctrl-C signals the terminal's foreground group, Slurm every process of the job step)."""
 
 
-@pytest.mark.parametrize("stop", STOPS.values(), ids=STOPS.keys())
+@pytest.mark.parametrize(
+    "stop",
+    # ray's start-up is most of its time; its stop path is the workers' (-m slow runs it)
+    [pytest.param(v, marks=pytest.mark.slow) if k == "ray" else v for k, v in STOPS.items()],
+    ids=STOPS.keys(),
+)
 def test_a_stopped_render_stops_its_workers_and_the_rerun_completes(want, tmp_path, stop):
     """SIGTERM to the driver alone: `--workers 2` forwards it to the workers (this once hung a
     fresh-clone CI run for good: a worker stopped inside ProcessPoolExecutor's shared result

@@ -84,7 +84,8 @@ def ks_distance(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.abs(cdf_x - cdf_y).max())
 
 
-EFFECTS = ["ao", "do", "gi", "ibl"]
+SLOW = pytest.mark.slow  # the mechanism is one; ao in the CI gate, the other effects with -m slow
+EFFECTS = ["ao", *(pytest.param(e, marks=SLOW) for e in ("do", "gi", "ibl"))]
 
 
 @pytest.mark.parametrize("effect", EFFECTS)
