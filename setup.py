@@ -4,6 +4,12 @@ wheel carries the built-in scenes and maps (found with importlib.resources)."""
 
 from setuptools import find_packages, setup
 
-ASSETS = {"dsgen._scenes": "scenes", "dsgen._textures": "textures"}
+ASSETS = {
+    "dsgen._scenes": "scenes",
+    "dsgen._scenes.examples": "scenes/examples",
+    "dsgen._textures": "textures",
+    "dsgen._textures.env": "textures/env",
+}
+"""Each asset folder as a package of its own: setuptools warns of a data folder that is not."""
 
 setup(packages=[*find_packages("src"), *ASSETS], package_dir={"": "src", **ASSETS})
