@@ -133,9 +133,7 @@ SPEC = BaselineSpec(
     shade=shade,
     reads=("Ps", "Ns", "mask"),
     presets={"paper": {"samples": 100}, "raw": {"blur": 0}},
-    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
-        {"samples": 1, "blur": 0},
-        {"samples": 1, "blur": 1},
+    ladder=(  # no raw rungs: the blur costs under the timing noise of 1 sample (350 ms on 2 cores)
         {"samples": 1},
         {"samples": 2},
         {"samples": 4},

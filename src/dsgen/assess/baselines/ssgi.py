@@ -96,9 +96,7 @@ SPEC = BaselineSpec(
     shade=shade,
     reads=("Ps", "Ns", "Ldiff", "mask"),
     presets={"paper": {"directions": 12, "steps": 12}, "raw": {"blur": 0}},
-    ladder=(  # the cheapest rungs trade the blur for time, so a CPU network's time can be met
-        {"directions": 2, "steps": 2, "blur": 0},
-        {"directions": 2, "steps": 2, "blur": 1},
+    ladder=(  # no raw rungs: the blur costs under the timing noise of 2 x 2 (620 ms on 2 cores)
         {"directions": 2, "steps": 2},
         {"directions": 2, "steps": 4},
         {"directions": 4, "steps": 4},
