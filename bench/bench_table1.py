@@ -5,7 +5,8 @@ the start of the reproduction to the first validation where the network beats th
 same-time shader on val; learning curves (val SSIM against steps and against training time,
 the shaders' val SSIM as lines) and a quality-time plot (test SSIM against ms for every rung of
 every ladder, and the network at each trained width). Writes results/table1-<profile>.md, .json
-and the PNGs beside them. Runs at other widths are found as runs/<effect>-u0<N>."""
+and the PNGs beside them, keeping the rows of effects whose runs are not here. Runs at other
+widths are found as runs/<effect>-u0<N>."""
 
 from __future__ import annotations
 
@@ -205,17 +206,31 @@ def _f(v, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
-def markdown(
-    results: dict, head: list[str], commands: list[str], notes: list[str], plotted: str
-) -> list[str]:
+def carried(previous: Path, fresh: dict[str, dict]) -> dict[str, dict]:
+    """This run's rows and, for every other effect, its row from the earlier results file with
+    its own header, command and note: a rerun on a machine holding some rows' runs replaces
+    those rows and loses none of the others. In the paper's order."""
+    old = json.loads(previous.read_text())["results"] if previous.is_file() else {}
+    rows = {**old, **fresh}
+    return {e: rows[e] for e in sorted(rows, key=list(PAPER).index)}
+
+
+def when(head: list[str]) -> str:
+    """'date, commit' from a machine header."""
+    return f"{head[0].split()[-2]}, {head[2].removeprefix('# commit ')}"
+
+
+def markdown(rows: dict, head: list[str]) -> list[str]:
+    commands = [r["command"] for r in rows.values()]
+    commands += list(dict.fromkeys(r["bench"] for r in rows.values()))
     lines = [*head, "", "Commands:", "", *[f"    {c}" for c in commands], ""]
     lines += [
         "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
         "| held-out: network / shader | checkpoint | trained | time to a shader | paper SSIM "
-        "| paper ms |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| paper ms | measured |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for effect, r in results.items():
+    for effect, r in rows.items():
         w, h = r["row"], r["row"]["holdout"]
         held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
         ttl, t = r["time_to_shader_s"], r["trained"]
@@ -228,18 +243,24 @@ def markdown(
             f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
             f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
-            f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} |"
+            f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} "
+            f"| {when(r['measured'])} |"
         )
-    lines += ["", *[f"{n}\n" for n in notes], PRODUCTION, ""]
+    lines += ["", *[f"{r['note']}\n" for r in rows.values() if r["note"]], PRODUCTION, ""]
+    plotted: dict[str, list[str]] = {}
+    for effect, r in rows.items():
+        plotted.setdefault(r["plotted"], []).append(effect)
     lines.append(
         "The classic shaders are dsgen's torch implementations, timed on the same device as the "
         "network; a same-time margin on a CPU says nothing of a GPU one. The network is best.pt "
         "(lowest val DSSIM), scored once on test and once on the held-out set. Time to a shader: "
         "the views' render seconds (data set and held-out set, summed per view) plus the "
         "training seconds to the first validation beating the best same-time shader on val. "
-        f"{plotted}"
+        "A row's measured column gives the date and commit of the bench run that measured it; "
+        "a rerun replaces the rows whose runs it finds and keeps the others. "
+        + " ".join(f"{', '.join(es)}: {text}" for text, es in plotted.items())
     )
-    for effect in results:
+    for effect in rows:
         lines += ["", f"![{effect} learning curves](table1-{effect}-curves.png)"]
         lines += [f"![{effect} quality against time](table1-{effect}-quality-time.png)"]
     return lines
@@ -257,7 +278,11 @@ def main() -> None:
         help="the exact command an effect's row came from, where it was not the plain one",
     )
     parser.add_argument(
-        "--note", action="append", default=[], help="a paragraph under the table (what ran beside)"
+        "--note",
+        action="append",
+        default=[],
+        metavar="EFFECT=TEXT",
+        help="a paragraph under the table on an effect's row (what ran beside)",
     )
     parser.add_argument(
         "--reach",
@@ -292,44 +317,44 @@ def main() -> None:
             file=sys.stderr,
         )
         sys.exit(2)
-    bad = [c for c in args.command if c.split("=", 1)[0] not in effects]
-    if bad:
-        print(f"--command {bad[0]!r}: expected EFFECT=CMD for one of {effects}", file=sys.stderr)
-        sys.exit(2)
+    for flag, given, form in (("--command", args.command, "CMD"), ("--note", args.note, "TEXT")):
+        bad = [c for c in given if c.split("=", 1)[0] not in effects or "=" not in c]
+        if bad:
+            print(
+                f"{flag} {bad[0]!r}: expected EFFECT={form} for one of {effects}", file=sys.stderr
+            )
+            sys.exit(2)
     with threads.using(args.threads) as choice:
         print(
             f"bench_table1: timing at {choice.threads} threads ({choice.reason})", file=sys.stderr
         )
         results = {e: effect_result(root, e, args.reach, args.rounds, args.device) for e in effects}
-    RESULTS.mkdir(exist_ok=True)
-    for e, r in results.items():
-        plots(e, r, RESULTS)
     head = machine_header(f"Table 1 at the {args.profile} profile")
-    given = dict(c.split("=", 1) for c in args.command)
-    commands = [given.get(e, f"make reproduce EFFECT={e} PROFILE={args.profile}") for e in effects]
-    commands.append(f"cd bench && ../.venv/bin/python {shlex.join(sys.argv)}")
+    commands, notes = (
+        dict(c.split("=", 1) for c in args.command),
+        dict(n.split("=", 1) for n in args.note),
+    )
     plotted = (
         "The quality-time plots time every ladder rung up to the first over "
         f"{args.reach:g} times the network's time, and the network at each width, side by side "
-        f"in this run ({args.rounds} interleaved rounds, medians, {choice.threads} threads, "
+        f"({args.rounds} interleaved rounds, medians, {choice.threads} threads, "
         f"{choice.reason}); the table's ms are evaluate's same-time walk."
     )
-    text = "\n".join(markdown(results, head, commands, args.note, plotted)) + "\n"
-    print(text)
+    for e, r in results.items():
+        r["measured"] = head
+        r["command"] = commands.get(e, f"make reproduce EFFECT={e} PROFILE={args.profile}")
+        r["note"] = notes.get(e)
+        r["bench"] = f"cd bench && ../.venv/bin/python {shlex.join(sys.argv)}"
+        r["plotted"] = plotted
     name = f"table1-{args.profile}"
+    RESULTS.mkdir(exist_ok=True)
+    rows = carried(RESULTS / f"{name}.json", results)
+    for e, r in rows.items():
+        plots(e, r, RESULTS)
+    text = "\n".join(markdown(rows, head)) + "\n"
+    print(text)
     (RESULTS / f"{name}.md").write_text(text)
-    (RESULTS / f"{name}.json").write_text(
-        json.dumps(
-            {
-                "header": head,
-                "commands": commands,
-                "notes": args.note,
-                "plotted": plotted,
-                "results": results,
-            },
-            indent=1,
-        )
-    )
+    (RESULTS / f"{name}.json").write_text(json.dumps({"header": head, "results": rows}, indent=1))
 
 
 if __name__ == "__main__":

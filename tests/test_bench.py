@@ -77,6 +77,68 @@ def test_bench_table1_refuses_a_command_for_no_evaluated_effect_before_any_work(
     assert sorted(p.name for p in run_dir.iterdir()) == ["eval-test.json"]
 
 
+def test_bench_table1_refuses_a_note_for_no_evaluated_effect_before_any_work(tmp_path):
+    run_dir = tmp_path / "runs" / "ao"
+    run_dir.mkdir(parents=True)
+    (run_dir / "eval-test.json").write_text("{}")  # read only after the arguments are checked
+    for note in ("ran beside a render", "gi=ran beside a render"):
+        got = run("--root", str(tmp_path), "--note", note, script="bench_table1.py")
+        assert got.returncode == 2 and got.stdout == ""
+        (line,) = got.stderr.splitlines()
+        assert f"--note {note!r}" in line and "EFFECT=TEXT" in line and "['ao']" in line
+
+
+def _row(effect: str, date: str, commit: str, ssim: float) -> dict:
+    head = [
+        f"# Table 1 at the cpu profile  {date}  vm",
+        "# AMD EPYC, 2 threads",
+        f"# commit {commit}",
+    ]
+    return {
+        "row": {
+            "ssim": ssim,
+            "baseline": "gtao",
+            "baseline_ssim": 0.7,
+            "network_ms": 100.0,
+            "baseline_ms": 90.0,
+            "holdout": None,
+            "chosen": "step 10 (lowest val DSSIM)",
+        },
+        "trained": {"steps": 32000, "threads": 2, "train_min": 70.0},
+        "time_to_shader_s": None,
+        "measured": head,
+        "command": f"make reproduce EFFECT={effect} PROFILE=cpu",
+        "note": f"{effect} note from {date}",
+        "bench": f"bench run of {date}",
+        "plotted": f"plotted on {date}",
+    }
+
+
+def test_bench_table1_keeps_the_rows_whose_runs_are_not_here(tmp_path, monkeypatch):
+    """A rerun that finds only dof's run replaces dof's row and keeps ao's and do's, each with its
+    own date, commit, command and note, in the paper's order."""
+    import json
+
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import carried, markdown
+
+    previous = tmp_path / "table1-cpu.json"
+    old = {e: _row(e, "2026-12-20", "aaaaaaa", 0.5) for e in ("do", "dof", "ao")}
+    previous.write_text(json.dumps({"header": [], "results": old}))
+    fresh = {"dof": _row("dof", "2026-12-21", "bbbbbbb", 0.9)}
+    rows = carried(previous, fresh)
+    assert list(rows) == ["ao", "dof", "do"]
+    assert rows["ao"] == old["ao"] and rows["do"] == old["do"] and rows["dof"] == fresh["dof"]
+    assert carried(tmp_path / "none.json", fresh) == fresh
+    text = "\n".join(markdown(rows, fresh["dof"]["measured"]))
+    table = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
+    assert table["| ao"].endswith("| 2026-12-20, aaaaaaa |") and "| 0.500 |" in table["| ao"]
+    assert table["| dof"].endswith("| 2026-12-21, bbbbbbb |") and "| 0.900 |" in table["| dof"]
+    for words in ("ao note from 2026-12-20", "dof note from 2026-12-21", "bench run of 2026-12-20"):
+        assert words in text
+    assert "ao, do: plotted on 2026-12-20" in text and "dof: plotted on 2026-12-21" in text
+
+
 def test_bench_table1_counts_an_effects_widths_but_not_an_effect_named_alike(tmp_path, monkeypatch):
     """runs/do-u08 is a do width; runs/dof (another effect) and runs/do-old are not."""
     monkeypatch.syspath_prepend(str(BENCH))
