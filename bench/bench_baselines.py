@@ -30,7 +30,7 @@ SCENE = "office"
 
 def frame_of(ds: Path, device: torch.device) -> Frame:
     _, arrays, _, info = next(iter(ShardDataset(ds, "test", loop=False, shuffle=0).samples()))
-    frame = Frame.of([(arrays, info)], manifest.read(ds)["config"]["params"], device)
+    frame = Frame.of([(arrays, info)], manifest.read(ds).config["params"], device)
     return timing.resize_frame(frame)
 
 
