@@ -1,7 +1,9 @@
 """Training and timing beside other work: AO training steps (samples/s) and the AO network's time
 at 768 x 512, on a quiet machine and beside competing CPU load that this benchmark starts itself
 (busy processes, one per core's worth), at torch's default thread count, at 1 thread, and at the
-count dsgen chooses (`--threads 0`); and the same-time walk (network against every AO shader's
+count dsgen chooses (`--threads 0`); training steps when the load arrives mid-run (busy
+processes, or a second training at two threads), at a set count against dsgen's, which chooses
+again as it goes (`threads.Refit`); and the same-time walk (network against every AO shader's
 ladder, interleaved rounds, medians) quiet and beside that load: the setting each shader gets.
 Writes `results/threads.md` and `results/threads.json`."""
 
@@ -63,6 +65,90 @@ print(json.dumps({{"threads": torch.get_num_threads(), "network_ms": got["networ
     "busy_cores": got["busy_cores"], "chosen": {{n: [m["params"], m["ms"], m["within_budget"]]
     for n, m in got["methods"].items()}}}}))
 """
+
+
+MIDRUN = """
+import sys, time, torch
+from dsgen import threads
+from dsgen.learn.losses import dssim
+from dsgen.learn.model import DeepShader
+policy, seconds = {policy!r}, {seconds!r}
+choice = threads.choose(int(policy))
+torch.set_num_threads(choice.threads)
+refit = threads.Refit(choice)
+torch.manual_seed(0)
+net = DeepShader(6, 1, 8, 6, 3).to(memory_format=torch.channels_last)
+x = torch.randn(8, 6, 128, 128).contiguous(memory_format=torch.channels_last)
+y = torch.rand(8, 1, 128, 128)
+opt = torch.optim.Adam(net.parameters(), 1e-3)
+def step():
+    loss = dssim(net(x), y).mean()
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+step()  # warm-up
+t0, steps = time.perf_counter(), []
+print("started", flush=True)
+while time.perf_counter() - t0 < seconds:
+    step()
+    refit()
+    steps.append((time.perf_counter() - t0, torch.get_num_threads()))
+print(steps)
+"""
+COMPETITOR = """
+import torch
+from dsgen.learn.losses import dssim
+from dsgen.learn.model import DeepShader
+torch.set_num_threads(2)
+net = DeepShader(6, 1, 8, 6, 3)
+x, y = torch.randn(8, 6, 128, 128), torch.rand(8, 1, 128, 128)
+opt = torch.optim.Adam(net.parameters(), 1e-3)
+while True:
+    loss = dssim(net(x), y).mean()
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+"""
+MIDRUN_LOADS: dict[str, int | str] = {"2 busy processes": 2, "a training at 2 threads": "training"}
+MIDRUN_POLICIES = {"2 threads set": "2", "dsgen (auto)": "0"}
+LOAD_AT_S, RUN_S = 10.0, 45.0
+"""The load starts this long after the first step; the run lasts this long."""
+
+
+def midrun(policy: str, load: int | str) -> dict:
+    """Training steps in a fresh process; `load` starts beside it LOAD_AT_S after its first
+    step. Samples/s before the load, and from one refit interval after it to the end."""
+    import ast
+
+    from dsgen import threads
+
+    code = MIDRUN.format(policy=policy, seconds=RUN_S)
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert child.stdout is not None
+    assert child.stdout.readline().strip() == "started"
+    time.sleep(LOAD_AT_S)
+    if load == "training":
+        hogs: list = [subprocess.Popen([sys.executable, "-c", COMPETITOR])]
+    else:
+        hogs = [mp.Process(target=spin, daemon=True) for _ in range(int(load))]
+        for h in hogs:
+            h.start()
+    try:
+        steps = ast.literal_eval(child.stdout.read().strip().splitlines()[-1])
+        child.wait()
+    finally:
+        for h in hogs:
+            h.terminate()
+            (h.wait if isinstance(h, subprocess.Popen) else h.join)()
+    settled = LOAD_AT_S + threads.REFIT_S + 2.0
+    before = [t for t, _ in steps if t < LOAD_AT_S]
+    after = [t for t, _ in steps if t >= settled]
+    return {
+        "quiet_samples_per_s": 8 * (len(before) - 1) / (before[-1] - before[0]),
+        "loaded_samples_per_s": 8 * (len(after) - 1) / (after[-1] - after[0]),
+        "threads_before": steps[0][1],
+        "threads_after": steps[-1][1],
+    }
 
 
 def same_time_under(load: int) -> dict:
@@ -148,6 +234,26 @@ def main() -> None:
                 f"({rate / quiet['samples_per_s']:.2f}x) | {ms:.0f} "
                 f"({quiet['network_ms'] / ms:.2f}x) |"
             )
+    moved = {
+        name: {lname: midrun(p, load) for lname, load in MIDRUN_LOADS.items()}
+        for name, p in MIDRUN_POLICIES.items()
+    }
+    lines += [
+        "",
+        f"Load arriving mid-run: the same steps, and {LOAD_AT_S:g} s after the first one the load",
+        "starts beside them; samples/s before it and from one refit interval after it to the",
+        f"end of the {RUN_S:g} s run; in brackets: loaded against before.",
+        "",
+        "| threads | load arriving | threads before / after | samples/s before | after |",
+        "|---|---|---|---|---|",
+    ]
+    for name, arrivals in moved.items():
+        for lname, r in arrivals.items():
+            q, b = r["quiet_samples_per_s"], r["loaded_samples_per_s"]
+            lines.append(
+                f"| {name} | {lname} | {r['threads_before']} / {r['threads_after']} | {q:.1f} "
+                f"| {b:.1f} ({b / q:.2f}x) |"
+            )
     walks = {load: same_time_under(load) for load in LOADS}
     lines += [
         "",
@@ -176,7 +282,14 @@ def main() -> None:
     (RESULTS / "threads.md").write_text("\n".join(lines) + "\n")
     (RESULTS / "threads.json").write_text(
         json.dumps(
-            {"header": head, "results": results, "rounds": rounds, "same_time": walks}, indent=1
+            {
+                "header": head,
+                "results": results,
+                "rounds": rounds,
+                "midrun": moved,
+                "same_time": walks,
+            },
+            indent=1,
         )
     )
 

@@ -502,7 +502,7 @@ def trained_state(run: Path) -> tuple[dict, list]:
 
 
 TRAIN = ["--steps", "40", "--checkpoint-every", "8", "--val-every", "16", "--crop", "8"]
-TRAIN += ["--batch-size", "2", "--cache-mb", "0"]
+TRAIN += ["--batch-size", "2", "--cache-mb", "0", "--threads", "1"]  # a set count: bitwise
 
 
 @pytest.fixture(scope="module")

@@ -58,3 +58,53 @@ def test_using_restores_the_callers_count():
     with threads.using(1) as choice:
         assert torch.get_num_threads() == 1 and choice.threads == 1
     assert torch.get_num_threads() == before
+
+
+def test_refit_follows_the_load_and_leaves_a_set_count_alone(monkeypatch):
+    """A count chosen from the load drops as other work arrives and comes back as it leaves;
+    a count the user set stays, and a busy machine beside it is said once."""
+    if threads.cores() < 2:
+        pytest.skip("one core: no count to drop to")
+    n, load = threads.cores(), {"busy": 0.0}
+    monkeypatch.setattr(threads.Watch, "others", lambda self: load["busy"])
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(n)
+        refit = threads.Refit(threads.Choice(n, "quiet", auto=True), every_s=0)
+        assert refit() is None and torch.get_num_threads() == n  # still quiet
+        load["busy"] = n - 0.8  # other work on all but a core
+        said = refit()
+        assert torch.get_num_threads() == 1 and refit.choice.threads == 1
+        assert said == f"1 CPU threads (other processes use {n - 0.8:.1f} of {n} cores)"
+        load["busy"] = 0.1
+        assert refit() == f"{n} CPU threads (other processes use 0.1 of {n} cores)"
+        assert torch.get_num_threads() == n
+        fixed = threads.Refit(threads.Choice(n, "--threads"), every_s=0)
+        load["busy"] = 1.5
+        warning = fixed()
+        assert warning and warning.startswith("warning: other processes use 1.5")
+        assert f"{n} threads (--threads)" in warning and "--threads 0" in warning
+        assert fixed() is None and torch.get_num_threads() == n  # said once, count kept
+        slow = threads.Refit(threads.Choice(n, "quiet", auto=True), every_s=3600)
+        assert slow() is None and torch.get_num_threads() == n  # not before its interval
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_a_family_watch_counts_this_processs_children_as_its_own():
+    """A data-loader worker's work is the job's own: a spinning child is load to a plain watch
+    and not to a family one."""
+    background = threads.others_busy(0.4)
+    if threads.cores() - background < 0.8:
+        pytest.skip(f"other work uses {background:.1f} of {threads.cores()} cores: no core to add")
+    hog = mp.Process(target=_spin, args=(2.0,))
+    hog.start()
+    try:
+        time.sleep(0.3)
+        plain, family = threads.Watch(), threads.Watch(family=True)
+        time.sleep(0.8)
+        seen, own = plain.others(), family.others()
+    finally:
+        hog.terminate()
+        hog.join()
+    assert seen > background + 0.6 and own < background + 0.4, (background, seen, own)

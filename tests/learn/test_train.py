@@ -70,6 +70,29 @@ def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
     assert {r["split"] for r in rows} == {"train", "val"} and rows[-1]["step"] == 4
 
 
+def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monkeypatch, capfd):
+    """Chosen on a quiet machine, the count drops when other work turns up mid-run: said on
+    stderr with the step, and every train row records the count it ran at."""
+    from dsgen import threads
+
+    if threads.cores() < 2:
+        pytest.skip("one core: no count to drop to")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    monkeypatch.setattr(threads, "others_busy", lambda window_s=0.2: 0.0)  # quiet at the start
+    monkeypatch.setattr(threads.Watch, "others", lambda self: 9.0)  # then busy
+    monkeypatch.setattr(threads, "REFIT_S", 0.0)
+    cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "run"), steps=20, batch_size=2)
+    train(cfg, show_progress=False)
+    err = capfd.readouterr().err
+    assert f"train: {threads.cores()} CPU threads (other processes use 0.0 of" in err
+    assert "train: 1 CPU threads (other processes use 9.0 of" in err and "from step 1\n" in err
+    rows = [json.loads(line) for line in (tmp_path / "run/metrics.jsonl").read_text().splitlines()]
+    assert [r["threads"] for r in rows if r["split"] == "train"] == [1, 1]
+    saved = json.loads((tmp_path / "run/config.json").read_text())
+    assert saved["threads"] == 0  # the count follows the load, in a resumed run too
+
+
 def test_a_handful_of_samples_is_learned(datasets, tmp_path):
     """200 steps on the AO train split (a few 16x16 views) cut the training DSSIM far down."""
     from dsgen.learn.losses import dssim

@@ -84,8 +84,9 @@ class TrainConfig:
     cache_mb: int = 4096
     """Decoded training samples kept in memory, MiB per loader process (0: decode every epoch)."""
     threads: int = 0
-    """CPU threads (0: one per core that other processes leave free, chosen at the start; a
-    resumed run keeps its count, so that it trains as an uninterrupted one)."""
+    """CPU threads (0: one per core that other processes leave free, chosen again as their load
+    changes; a set count stays, also in a resumed run, which then trains the floats of an
+    uninterrupted one)."""
     precision: Precision = "auto"
     """Autocast of the forward pass: auto (fp16 with loss scaling on CUDA, bf16 on CPUs with
     AVX-512 BF16 / AMX, else fp32), fp32, bf16 (those CPUs, and GPUs) or fp16 (CUDA only)."""

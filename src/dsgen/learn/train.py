@@ -155,7 +155,7 @@ def open_run(cfg: TrainConfig, resume: bool) -> tuple[TrainConfig, manifest.Mani
     if saved.exists():
         old = read_config(run)
         cfg = resumed(cfg, old)
-        if cfg.threads == 0:  # the count it trained with: the same floats as uninterrupted
+        if cfg.threads == 0:  # a set count stays set: the same floats as uninterrupted
             cfg = dataclasses.replace(cfg, threads=old.threads)
     meta = manifest.read(Path(cfg.data))  # the one read of dataset.json
     return cfg.resolved(meta), meta
@@ -243,12 +243,15 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
     cfg, meta = open_run(cfg, resume)
     with threads.using(cfg.threads) as choice:
-        cfg = dataclasses.replace(cfg, threads=choice.threads)
-        return _train(cfg, meta, resume, show_progress, choice.reason)
+        return _train(cfg, meta, resume, show_progress, choice)
 
 
 def _train(
-    cfg: TrainConfig, meta: manifest.Manifest, resume: bool, show_progress: bool, why: str
+    cfg: TrainConfig,
+    meta: manifest.Manifest,
+    resume: bool,
+    show_progress: bool,
+    choice: threads.Choice,
 ) -> dict:
     device = pick_device(cfg.device)
     rank, world = distributed(device)
@@ -271,10 +274,11 @@ def _train(
         saved = {**stored(cfg, run), **run_info(meta)}
         atomic_write(run / CONFIG, json.dumps(saved, indent=2))
         if device.type == "cpu":  # said once the run folder is there: errors stay one line
-            print(f"train: {cfg.threads} CPU threads ({why})", file=sys.stderr)
+            print(f"train: {choice.threads} CPU threads ({choice.reason})", file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None
+    refit = threads.Refit(choice) if device.type == "cpu" and world == 1 else None
     try:
-        last = loop(cfg, session, device, rank, log, val_spp, run_info(meta), show_progress)
+        last = loop(cfg, session, device, rank, log, val_spp, run_info(meta), show_progress, refit)
     finally:
         if log:
             log.close()
@@ -295,9 +299,10 @@ def loop(
     val_spp: int,
     info: dict,
     show_progress: bool,
+    refit: threads.Refit | None = None,
 ) -> dict:
-    """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0; the
-    last metrics."""
+    """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0, the
+    CPU thread count kept fitting the load (`refit`); the last metrics."""
     run = Path(cfg.out)
     amp = autocast_dtype(cfg.precision, device)
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
@@ -330,6 +335,9 @@ def loop(
             step, seen = step + 1, seen + len(x)
             rate = seen / (time.perf_counter() - t0)
             bar.advance(info=f"loss {loss.item():.4f}, {rate:.1f} samples/s")
+            said = refit() if refit else None
+            if said:
+                print(f"train: {said} from step {step}", file=sys.stderr, flush=True)
             elapsed = s.before_s + time.perf_counter() - t0
             last = {
                 "step": step,
@@ -338,6 +346,7 @@ def loop(
                 "samples_per_s": rate,
                 "lr": s.optimiser.param_groups[0]["lr"],
                 "train_s": elapsed,
+                **({"threads": torch.get_num_threads()} if device.type == "cpu" else {}),
             }
             if step % cfg.checkpoint_every == 0:
                 # The stream restarts from (seed, step) at every checkpoint, as a resumed run
