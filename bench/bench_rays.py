@@ -102,7 +102,7 @@ def main() -> None:
             if effect == "ibl" and reads:
                 wo, mat = state[3:]
                 d_e, pdf_e, uv_e = env["ibl"].sample(sampler.next_2d(hit), hit)
-                d_b = phong_sample(mat, n, wo, sampler.next_1d(hit), sampler.next_2d(hit))
+                d_b = phong_sample(mat, n, wo, sampler.next_2d(hit))
                 le_b, pdf_b = env["ibl"].eval_pdf(d_b, hit & (dr.dot(n, d_b) > 0))
                 le_e = env["ibl"].lookup(uv_e, hit & (dr.dot(n, d_e) > 0) & (pdf_e > 0))
                 out += le_e * pdf_e + le_b * pdf_b
