@@ -72,7 +72,7 @@ bench: setup
 		&& ../$(PY) bench_blender.py && ../$(PY) bench_versions.py && ../$(PY) bench_sampler.py \
 		&& ../$(PY) bench_threads.py && ../$(PY) bench_rs_normals.py
 
-# ruff check and format check; mypy on src/dsgen (settings: [tool.mypy] in pyproject.toml).
+# ruff check and format check; mypy on src/dsgen and bench (settings: [tool.mypy] in pyproject.toml).
 lint: setup
 	.venv/bin/ruff check src tests bench scripts
 	.venv/bin/ruff format --check src tests bench scripts

@@ -10,6 +10,7 @@ import dataclasses
 import sys
 import tempfile
 from pathlib import Path
+from typing import cast
 
 import torch
 from bench_ao import header
@@ -21,6 +22,7 @@ from dsgen.assess.evaluate import device_name
 from dsgen.effects import EFFECTS
 from dsgen.learn.loader import ShardDataset
 from dsgen.learn.model import DeepShader
+from dsgen.pipeline.config import EffectName
 from dsgen.pipeline.plan import RenderConfig
 from dsgen.storage import manifest
 
@@ -53,7 +55,12 @@ def main() -> None:
             if not methods:
                 continue
             cfg = RenderConfig(
-                effect=effect, scenes=(SCENE,), test_views=1, res=256, test_spp=16, shard_size=1
+                effect=cast(EffectName, effect),
+                scenes=(SCENE,),
+                test_views=1,
+                res=256,
+                test_spp=16,
+                shard_size=1,
             )
             render_dataset(cfg, Path(tmp) / effect, show_progress=False)
             io = spec.layout

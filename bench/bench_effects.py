@@ -15,12 +15,14 @@ import json
 import tempfile
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
 from bench_ao import SCENE, best_of, header
 
 from dsgen import backend
+from dsgen.pipeline.config import EffectName
 
 VIEWS = 3
 
@@ -34,7 +36,7 @@ def per_view(effect: str, tmp: Path) -> tuple[float, float, int]:
 
     def run(views: int, out: Path):
         cfg = RenderConfig(
-            effect=effect,
+            effect=cast(EffectName, effect),
             scenes=(SCENE,),
             views=views,
             test_views=0,
@@ -171,8 +173,8 @@ def main() -> None:
 
     backend.variant()
     header("dsgen effects benchmark")
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as name:
+        tmp = Path(name)
         print(f"\n## 1. seconds per view, {SCENE}, 256x256, default spp, {VIEWS} views")
         for name in RENDERED:
             t0 = time.perf_counter()

@@ -124,7 +124,7 @@ def main() -> None:
             "rays": lambda: estimate(view.camera, rs.mi_scene, raw, spp, 0),  # noqa: B023
             "reads": lambda: estimate(view.camera, rs.mi_scene, read, spp, 0),  # noqa: B023
         }
-        t = {name: [] for name in kernels}
+        t: dict[str, list[float]] = {name: [] for name in kernels}
         for _ in range(ROUNDS):  # alternating, so that a slow spell on a shared VM hits all three
             for name, fn in kernels.items():
                 t[name].append(best_of(fn, 2))

@@ -185,13 +185,14 @@ def measure_mb(size: int) -> dict:
     render, _ = renderer("courtyard", "mb", size)
     truth, still = render(1024, "sobol", times=1024), render(1, "sobol", times=1)
     moving = np.abs(truth - still).max(-1) > 1e-3
-    out = {"moving_pixels": int(moving.sum()), "rows": {}}
+    rows: dict[int, dict[str, float]] = {}
+    out = {"moving_pixels": int(moving.sum()), "rows": rows}
     for times in MB_TIMES:
         t = time.perf_counter()
         image = render(1024, "sobol", times=times)
         seconds = time.perf_counter() - t
         e2 = ((image - truth) ** 2).mean(-1)
-        out["rows"][times] = {
+        rows[times] = {
             "rmse": float(np.sqrt(e2.mean())),
             "rmse_moving": float(np.sqrt(e2[moving].mean())),
             "seconds": seconds,

@@ -42,8 +42,8 @@ def main() -> None:
         f"\n## views/s, {VIEWS} views of courtyard at 128x128 ({VIEWS // 2} tasks), with start-up"
     )
     for effect, spp in (("ao", 64), ("dof", 256)):
-        with tempfile.TemporaryDirectory() as tmp:
-            tmp = Path(tmp)
+        with tempfile.TemporaryDirectory() as name:
+            tmp = Path(name)
             one = views_per_s(tmp / "one", effect=effect, spp=spp)
             two = views_per_s(tmp / "two", effect=effect, spp=spp, workers=2)
             ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

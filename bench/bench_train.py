@@ -9,6 +9,7 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 from bench_ao import SCENE, header
@@ -35,7 +36,7 @@ def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
     net = DeepShader(6, 1, 8, 6, 3)
     x, y = torch.randn(BATCH, 6, res, res), torch.rand(BATCH, 1, res, res)
     if layout != "contiguous":
-        net = net.to(memory_format=torch.channels_last)
+        net = net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         x = x.contiguous(memory_format=torch.channels_last)
     f = torch.compile(net) if layout == "channels_last+compile" else net
     opt = torch.optim.Adam(net.parameters(), 1e-3)
@@ -92,8 +93,8 @@ def main() -> None:
     if not bf16_supported():
         print("(bf16: this CPU has no AVX-512 BF16 / AMX, not measured)")
 
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as name:
+        tmp = Path(name)
         cfg = RenderConfig(
             effect="ao",
             scenes=(SCENE,),
@@ -113,7 +114,7 @@ def main() -> None:
                 f"{plain / cached:5.2f}x"
             )
         print("\n## 3. dsgen train end to end, AO (samples/s over 60 steps; ratio to defaults)")
-        options = {
+        options: dict[str, dict[str, Any]] = {
             "defaults": {},
             "--cache-mb 0": {"cache_mb": 0},
             "--loader-workers 1": {"loader_workers": 1},
@@ -121,11 +122,11 @@ def main() -> None:
         if bf16_supported():
             options["--precision bf16"] = {"precision": "bf16"}
         for crop in (0, 128):
-            rates = {}
+            by_option: dict[str, float] = {}
             for name, extra in options.items():
                 run = TrainConfig(
                     data=str(tmp / "ao"),
-                    out=str(tmp / f"run-{crop}-{len(rates)}"),
+                    out=str(tmp / f"run-{crop}-{len(by_option)}"),
                     steps=60,
                     batch_size=BATCH,
                     crop=crop,
@@ -133,9 +134,9 @@ def main() -> None:
                     checkpoint_every=10**6,
                     **extra,
                 )
-                rates[name] = train(run, show_progress=False)["samples_per_s"]
-            base = rates["defaults"]
-            cells = [f"{n} {r:6.1f} ({r / base:4.2f}x)" for n, r in rates.items()]
+                by_option[name] = train(run, show_progress=False)["samples_per_s"]
+            base = by_option["defaults"]
+            cells = [f"{n} {r:6.1f} ({r / base:4.2f}x)" for n, r in by_option.items()]
             print(f"crop {crop:>3}: " + "   ".join(cells))
 
     print("\n## 4. networks at 768x512, channels-last (one pass per reference channel)")

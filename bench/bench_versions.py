@@ -107,18 +107,21 @@ def main() -> None:
             for side, src in trees.items()
         }
         for proc in procs.values():
+            assert proc.stdin is not None and proc.stdout is not None
             while proc.stdout.readline().strip() != "ready":
                 if proc.poll() is not None:
                     sys.exit(f"bench_versions: a worker failed (exit {proc.returncode})")
 
         def call(side: str, effect: str) -> float:
-            procs[side].stdin.write(effect + "\n")
-            procs[side].stdin.flush()
-            return float(procs[side].stdout.readline())
+            stdin, stdout = procs[side].stdin, procs[side].stdout
+            assert stdin is not None and stdout is not None
+            stdin.write(effect + "\n")
+            stdin.flush()
+            return float(stdout.readline())
 
         print("effect  spp  before s  after s  after/before  paired median  quartiles")
         for effect in effects:
-            times = {"before": [], "after": []}
+            times: dict[str, list[float]] = {"before": [], "after": []}
             for k in range(args.pairs):
                 for side in ("before", "after") if k % 2 == 0 else ("after", "before"):
                     times[side].append(call(side, effect))
@@ -132,6 +135,7 @@ def main() -> None:
                 flush=True,
             )
         for proc in procs.values():
+            assert proc.stdin is not None
             proc.stdin.close()
             proc.wait()
 
