@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 PIP     := .venv/bin/pip
 STAMP   := .venv/.installed
 DEMO    := data/demo-ao
-RUN     := data/runs/demo-ao
+DEMO_RUN := data/runs/demo-ao
 
 .PHONY: setup demo test test-quick bench lint clean llvm reproduce docs table1
 
@@ -31,10 +31,10 @@ demo: setup
 		--shard-size 4 --attributes all --out $(DEMO)
 	.venv/bin/dsgen augment $(DEMO)
 	.venv/bin/dsgen preview $(DEMO) --samples 6
-	.venv/bin/dsgen train $(DEMO) --out $(RUN) --steps 300 --batch-size 8 --val-every 100 --resume
-	.venv/bin/dsgen evaluate $(RUN) $(DEMO) --split test --baseline all --same-time
-	.venv/bin/dsgen report $(RUN)
-	@echo "data set: $(DEMO)  previews: $(DEMO)/preview/*.png  run: $(RUN)  evaluation: $(RUN)/eval-test.png"
+	.venv/bin/dsgen train $(DEMO) --out $(DEMO_RUN) --steps 300 --batch-size 8 --val-every 100 --resume
+	.venv/bin/dsgen evaluate $(DEMO_RUN) $(DEMO) --split test --baseline all --same-time
+	.venv/bin/dsgen report $(DEMO_RUN)
+	@echo "data set: $(DEMO)  previews: $(DEMO)/preview/*.png  run: $(DEMO_RUN)  evaluation: $(DEMO_RUN)/eval-test.png"
 
 # One Table 1 row end to end: render, train, evaluate against same-time classic shaders, report.
 # PROFILE=cpu fits about two hours on 2 cores; PROFILE=paper is the paper's size (GPU, cluster).

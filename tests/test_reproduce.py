@@ -73,3 +73,26 @@ def test_an_unknown_profile_is_one_line_exit_2_and_runs_nothing(tmp_path):
         "reproduce: unknown profile 'gpu'; expected quick, cpu or paper"
     ]
     assert calls == []
+
+
+def test_make_reproduce_passes_run_data_and_holdout_through(tmp_path):
+    """RUN, DATA and HOLDOUT from the environment reach the script through `make reproduce`:
+    a Makefile variable named RUN (the demo's) once shadowed RUN, and a width run trained into
+    data/runs/demo-ao instead (`-o setup`: the stand-in needs no venv)."""
+    fake = tmp_path / "dsgen"
+    fake.write_text(FAKE)
+    fake.chmod(0o755)
+    calls = tmp_path / "calls.txt"
+    places = {k: str(tmp_path / k.lower()) for k in ("RUN", "DATA", "HOLDOUT")}
+    env = {"PATH": "/usr/bin:/bin", "DSGEN": str(fake), "CALLS": str(calls), **places}
+    got = subprocess.run(
+        ["make", "-s", "-C", str(SCRIPT.parents[1]), "-o", "setup", "reproduce", "EFFECT=aa"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert got.returncode == 0, got.stderr
+    train, evaluate, held = (c.split() for c in calls.read_text().splitlines()[2:5])
+    assert train[:3] == ["train", places["DATA"], "--out"] and train[3] == places["RUN"]
+    assert evaluate[1:3] == [places["RUN"], places["DATA"]]
+    assert held[1:3] == [places["RUN"], places["HOLDOUT"]]
