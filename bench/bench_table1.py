@@ -258,7 +258,9 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         "training seconds to the first validation beating the best same-time shader on val. "
         "A row's measured column gives the date and commit of the bench run that measured it; "
         "a rerun replaces the rows whose runs it finds and keeps the others. "
-        + " ".join(f"{', '.join(es)}: {text}" for text, es in plotted.items())
+        + " ".join(
+            f"The quality-time plots of {', '.join(es)} {text}" for text, es in plotted.items()
+        )
     )
     for effect in rows:
         lines += ["", f"![{effect} learning curves](table1-{effect}-curves.png)"]
@@ -335,7 +337,7 @@ def main() -> None:
         dict(n.split("=", 1) for n in args.note),
     )
     plotted = (
-        "The quality-time plots time every ladder rung up to the first over "
+        "time every ladder rung up to the first over "
         f"{args.reach:g} times the network's time, and the network at each width, side by side "
         f"({args.rounds} interleaved rounds, medians, {choice.threads} threads, "
         f"{choice.reason}); the table's ms are evaluate's same-time walk."

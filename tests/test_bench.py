@@ -136,7 +136,8 @@ def test_bench_table1_keeps_the_rows_whose_runs_are_not_here(tmp_path, monkeypat
     assert table["| dof"].endswith("| 2026-12-21, bbbbbbb |") and "| 0.900 |" in table["| dof"]
     for words in ("ao note from 2026-12-20", "dof note from 2026-12-21", "bench run of 2026-12-20"):
         assert words in text
-    assert "ao, do: plotted on 2026-12-20" in text and "dof: plotted on 2026-12-21" in text
+    assert "plots of ao, do plotted on 2026-12-20" in text
+    assert "plots of dof plotted on 2026-12-21" in text
 
 
 def test_bench_table1_counts_an_effects_widths_but_not_an_effect_named_alike(tmp_path, monkeypatch):
