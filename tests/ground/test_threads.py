@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 import torch
@@ -17,6 +19,23 @@ def _spin(seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         pass
+
+
+@contextmanager
+def _busy_child(seconds: float) -> Iterator[None]:
+    """A spinning child process for the block, running for 0.3 s before it starts; skipped
+    where the machine's own background leaves no core for it."""
+    background = threads.others_busy(0.4)
+    if threads.cores() - background < 0.8:
+        pytest.skip(f"other work uses {background:.1f} of {threads.cores()} cores: no core to add")
+    hog = mp.Process(target=_spin, args=(seconds,))
+    hog.start()
+    try:
+        time.sleep(0.3)
+        yield
+    finally:
+        hog.terminate()
+        hog.join()
 
 
 def test_an_explicit_count_or_omp_num_threads_wins(monkeypatch):
@@ -36,19 +55,11 @@ def test_the_watch_counts_other_processes_not_this_one(monkeypatch):
     watch = threads.Watch()
     _spin(0.4)
     assert watch.others() < background + 0.5
-    if threads.cores() - background < 0.8:
-        pytest.skip(f"other work uses {background:.1f} of {threads.cores()} cores: no core to add")
-    hog = mp.Process(target=_spin, args=(3.0,))
-    hog.start()
-    try:
-        time.sleep(0.3)
+    with _busy_child(3.0):
         busy = threads.others_busy(0.6)
         monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
         monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
         chosen = threads.choose(0)
-    finally:
-        hog.terminate()
-        hog.join()
     assert background + 0.6 < busy < background + 1.6, (background, busy)
     assert chosen.threads <= max(1, threads.cores() - 1), chosen
 
@@ -95,16 +106,8 @@ def test_a_family_watch_counts_this_processs_children_as_its_own():
     """A data-loader worker's work is the job's own: a spinning child is load to a plain watch
     and not to a family one."""
     background = threads.others_busy(0.4)
-    if threads.cores() - background < 0.8:
-        pytest.skip(f"other work uses {background:.1f} of {threads.cores()} cores: no core to add")
-    hog = mp.Process(target=_spin, args=(2.0,))
-    hog.start()
-    try:
-        time.sleep(0.3)
+    with _busy_child(2.0):
         plain, family = threads.Watch(), threads.Watch(family=True)
         time.sleep(0.8)
         seen, own = plain.others(), family.others()
-    finally:
-        hog.terminate()
-        hog.join()
     assert seen > background + 0.6 and own < background + 0.4, (background, seen, own)
