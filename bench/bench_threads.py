@@ -69,23 +69,14 @@ print(json.dumps({{"threads": torch.get_num_threads(), "network_ms": got["networ
 
 MIDRUN = """
 import sys, time, torch
+sys.path.insert(0, {bench!r})
+from bench_train import ao_step
 from dsgen import threads
-from dsgen.learn.losses import dssim
-from dsgen.learn.model import DeepShader
 policy, seconds = {policy!r}, {seconds!r}
 choice = threads.choose(int(policy))
 torch.set_num_threads(choice.threads)
 refit = threads.Refit(choice)
-torch.manual_seed(0)
-net = DeepShader(6, 1, 8, 6, 3).to(memory_format=torch.channels_last)
-x = torch.randn(8, 6, 128, 128).contiguous(memory_format=torch.channels_last)
-y = torch.rand(8, 1, 128, 128)
-opt = torch.optim.Adam(net.parameters(), 1e-3)
-def step():
-    loss = dssim(net(x), y).mean()
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
+step = ao_step(128)
 step()  # warm-up
 t0, steps = time.perf_counter(), []
 print("started", flush=True)
@@ -96,18 +87,13 @@ while time.perf_counter() - t0 < seconds:
 print(steps)
 """
 COMPETITOR = """
-import torch
-from dsgen.learn.losses import dssim
-from dsgen.learn.model import DeepShader
+import sys, torch
+sys.path.insert(0, {bench!r})
+from bench_train import ao_step
 torch.set_num_threads(2)
-net = DeepShader(6, 1, 8, 6, 3)
-x, y = torch.randn(8, 6, 128, 128), torch.rand(8, 1, 128, 128)
-opt = torch.optim.Adam(net.parameters(), 1e-3)
+step = ao_step(128)
 while True:
-    loss = dssim(net(x), y).mean()
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
+    step()
 """
 MIDRUN_LOADS: dict[str, int | str] = {"2 busy processes": 2, "a training at 2 threads": "training"}
 MIDRUN_POLICIES = {"2 threads set": "2", "dsgen (auto)": "0"}
@@ -122,13 +108,14 @@ def midrun(policy: str, load: int | str) -> dict:
 
     from dsgen import threads
 
-    code = MIDRUN.format(policy=policy, seconds=RUN_S)
+    bench = str(Path(__file__).parent)
+    code = MIDRUN.format(bench=bench, policy=policy, seconds=RUN_S)
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert child.stdout is not None
     assert child.stdout.readline().strip() == "started"
     time.sleep(LOAD_AT_S)
     if load == "training":
-        hogs: list = [subprocess.Popen([sys.executable, "-c", COMPETITOR])]
+        hogs: list = [subprocess.Popen([sys.executable, "-c", COMPETITOR.format(bench=bench)])]
     else:
         hogs = [mp.Process(target=spin, daemon=True) for _ in range(int(load))]
         for h in hogs:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +31,8 @@ def bf16_supported() -> bool:
     return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
-def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
-    """Samples/s of AO training steps on random inputs at res x res."""
+def ao_step(res: int, layout: str = "channels_last", precision: str = "fp32") -> Callable[[], None]:
+    """One AO training step (batch BATCH, random inputs at res x res) as a function to call."""
     torch.manual_seed(0)
     net = DeepShader(6, 1, 8, 6, 3)
     x, y = torch.randn(BATCH, 6, res, res), torch.rand(BATCH, 1, res, res)
@@ -49,6 +50,12 @@ def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
         loss.backward()
         opt.step()
 
+    return step
+
+
+def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
+    """Samples/s of AO training steps on random inputs at res x res."""
+    step = ao_step(res, layout, precision)
     for _ in range(2):
         step()
     t = time.perf_counter()

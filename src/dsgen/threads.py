@@ -126,7 +126,11 @@ def choose(requested: int = 0) -> Choice:
     ranks = int(os.environ.get("LOCAL_WORLD_SIZE", "1") or 1)
     if ranks > 1:
         return Choice(max(1, n // ranks), f"{n} cores shared by {ranks} local ranks")
-    busy = others_busy()
+    return from_load(others_busy(), n)
+
+
+def from_load(busy: float, n: int) -> Choice:
+    """The choice `busy` cores' worth of other work leaves on `n` cores, and why."""
     return Choice(fit(busy, n), f"other processes use {busy:.1f} of {n} cores", True)
 
 
@@ -153,12 +157,12 @@ class Refit:
                 f"{self.choice.threads} threads ({self.choice.reason}); steps may run several "
                 "times slower (--threads 0 fits the count to the load as it changes)"
             )
-        free = fit(busy, n)
-        if free == self.choice.threads:
+        choice = from_load(busy, n)
+        if choice.threads == self.choice.threads:
             return None
-        torch.set_num_threads(free)
-        self.choice = Choice(free, f"other processes use {busy:.1f} of {n} cores", True)
-        return f"{free} CPU threads ({self.choice.reason})"
+        torch.set_num_threads(choice.threads)
+        self.choice = choice
+        return f"{choice.threads} CPU threads ({choice.reason})"
 
 
 @contextmanager
