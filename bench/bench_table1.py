@@ -287,6 +287,13 @@ def main() -> None:
         help="a paragraph under the table on an effect's row (what ran beside)",
     )
     parser.add_argument(
+        "--effects",
+        default="",
+        metavar="E1,E2",
+        help="measure only these evaluated runs' rows; the others are kept as they are "
+        "(default: every evaluated run)",
+    )
+    parser.add_argument(
         "--reach",
         type=float,
         default=8.0,
@@ -319,6 +326,16 @@ def main() -> None:
             file=sys.stderr,
         )
         sys.exit(2)
+    if args.effects:
+        named = args.effects.split(",")
+        bad = [e for e in named if e not in effects]
+        if bad:
+            print(
+                f"--effects {bad[0]!r}: expected effects with an evaluated run, of {effects}",
+                file=sys.stderr,
+            )
+            sys.exit(2)
+        effects = [e for e in effects if e in named]
     for flag, given, form in (("--command", args.command, "CMD"), ("--note", args.note, "TEXT")):
         bad = [c for c in given if c.split("=", 1)[0] not in effects or "=" not in c]
         if bad:

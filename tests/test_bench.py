@@ -88,6 +88,34 @@ def test_bench_table1_refuses_a_note_for_no_evaluated_effect_before_any_work(tmp
         assert f"--note {note!r}" in line and "EFFECT=TEXT" in line and "['ao']" in line
 
 
+def test_bench_table1_refuses_effects_without_an_evaluated_run_before_any_work(tmp_path):
+    """--effects names rows to measure again; one without an evaluated run (or no effect at all)
+    is refused in one line before anything is read or timed."""
+    for name in ("ao", "aa"):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+    (tmp_path / "runs" / "ao" / "eval-test.json").write_text("{}")  # read only after the checks
+    for effects, bad in (("ao,aa", "'aa'"), ("fog", "'fog'"), ("ao,", "''")):
+        got = run("--root", str(tmp_path), "--effects", effects, script="bench_table1.py")
+        assert got.returncode == 2 and got.stdout == ""
+        (line,) = got.stderr.splitlines()
+        assert f"--effects {bad}" in line and "evaluated run, of ['ao']" in line
+    assert sorted(p.name for p in (tmp_path / "runs" / "ao").iterdir()) == ["eval-test.json"]
+
+
+def test_bench_table1_refuses_a_command_for_an_effect_it_does_not_measure(tmp_path):
+    """With --effects dof, a --command for ao (evaluated but not measured now) would be dropped:
+    refused instead."""
+    for name in ("ao", "dof"):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "eval-test.json").write_text("{}")
+    got = run(
+        "--root", str(tmp_path), "--effects", "dof", "--command", "ao=x", script="bench_table1.py"
+    )
+    assert got.returncode == 2 and got.stdout == ""
+    (line,) = got.stderr.splitlines()
+    assert "--command 'ao=x'" in line and "['dof']" in line
+
+
 def _row(effect: str, date: str, commit: str, ssim: float) -> dict:
     head = [
         f"# Table 1 at the cpu profile  {date}  vm",
