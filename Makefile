@@ -70,7 +70,7 @@ bench: setup
 		&& ../$(PY) bench_scale.py \
 		&& ../$(PY) bench_baselines.py && ../$(PY) bench_assets.py && ../$(PY) bench_rays.py \
 		&& ../$(PY) bench_blender.py && ../$(PY) bench_versions.py && ../$(PY) bench_sampler.py \
-		&& ../$(PY) bench_threads.py && ../$(PY) bench_rs_normals.py
+		&& ../$(PY) bench_threads.py && ../$(PY) bench_rs_normals.py && ../$(PY) bench_heap.py
 
 # ruff check and format check; mypy on src/dsgen and bench (settings: [tool.mypy] in pyproject.toml).
 lint: setup

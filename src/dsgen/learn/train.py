@@ -20,7 +20,7 @@ from typing import Any
 import torch
 from torch.utils.data import DataLoader
 
-from dsgen import threads
+from dsgen import heap, threads
 from dsgen.effects import get_effect
 from dsgen.learn.config import (
     CONTINUATION,
@@ -242,6 +242,7 @@ def train(cfg: TrainConfig, resume: bool = False, show_progress: bool = True) ->
     """Run (or continue) training; the last metrics. Under torchrun every rank trains on its
     share of the shards (DDP); rank 0 writes the config, checkpoints and logs."""
     cfg, meta = open_run(cfg, resume)
+    heap.keep_freed_memory()  # 1.2x to 1.3x the steps/s on CPU: bench/results/heap.md
     with threads.using(cfg.threads) as choice:
         return _train(cfg, meta, resume, show_progress, choice)
 
