@@ -19,6 +19,7 @@ LAYERS = [
         "dsgen.progress",
         "dsgen.stopping",
         "dsgen.threads",
+        "dsgen.heap",
         "dsgen.builtin",
         "dsgen.defaults",
     ),
