@@ -7,27 +7,20 @@ from __future__ import annotations
 import statistics
 import subprocess
 import sys
+from pathlib import Path
 
 from bench_sampler import RESULTS, machine_header
 
 STEP = """
 import resource, sys, time
 import torch
+sys.path.insert(0, {bench!r})
+from bench_train import DOF_NET, unet_step
 from dsgen import heap
-from dsgen.learn.losses import dssim
-from dsgen.learn.model import DeepShader
 if sys.argv[1] == "keep":
     assert heap.keep_freed_memory()
 torch.set_num_threads(2)
-torch.manual_seed(0)
-net = DeepShader(3, 1, 16, 5, 3).to(memory_format=torch.channels_last)
-opt = torch.optim.Adam(net.parameters(), 1e-3)
-x = torch.randn(8, 3, 128, 128).to(memory_format=torch.channels_last)
-y = torch.rand(8, 1, 128, 128)
-def step():
-    opt.zero_grad(set_to_none=True)
-    dssim(net(x), y).mean().backward()
-    opt.step()
+step = unet_step(128, net_shape=DOF_NET)
 for _ in range(10):
     step()
 n = int(sys.argv[2])
@@ -43,7 +36,10 @@ MODES = ("default", "keep")
 def measure(mode: str, steps: int) -> tuple[float, float, float]:
     """Steps/s, minor page faults per step and system CPU seconds per second of one process."""
     got = subprocess.run(
-        [sys.executable, "-c", STEP, mode, str(steps)], capture_output=True, text=True, check=True
+        [sys.executable, "-c", STEP.format(bench=str(Path(__file__).parent)), mode, str(steps)],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     rate, faults, sys_s = map(float, got.stdout.split())
     return rate, faults, sys_s

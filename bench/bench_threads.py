@@ -70,13 +70,13 @@ print(json.dumps({{"threads": torch.get_num_threads(), "network_ms": got["networ
 MIDRUN = """
 import sys, time, torch
 sys.path.insert(0, {bench!r})
-from bench_train import ao_step
+from bench_train import unet_step
 from dsgen import threads
 policy, seconds = {policy!r}, {seconds!r}
 choice = threads.choose(int(policy))
 torch.set_num_threads(choice.threads)
 refit = threads.Refit(choice)
-step = ao_step(128)
+step = unet_step(128)
 step()  # warm-up
 t0, steps = time.perf_counter(), []
 print("started", flush=True)
@@ -89,9 +89,9 @@ print(steps)
 COMPETITOR = """
 import sys, torch
 sys.path.insert(0, {bench!r})
-from bench_train import ao_step
+from bench_train import unet_step
 torch.set_num_threads(2)
-step = ao_step(128)
+step = unet_step(128)
 while True:
     step()
 """

@@ -31,11 +31,22 @@ def bf16_supported() -> bool:
     return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
-def ao_step(res: int, layout: str = "channels_last", precision: str = "fp32") -> Callable[[], None]:
-    """One AO training step (batch BATCH, random inputs at res x res) as a function to call."""
+AO_NET, DOF_NET = (6, 8, 6), (3, 16, 5)
+"""Input channels, u0 and levels of AO's network and of dof's (the u0-16 effects')."""
+
+
+def unet_step(
+    res: int,
+    layout: str = "channels_last",
+    precision: str = "fp32",
+    net_shape: tuple[int, int, int] = AO_NET,
+) -> Callable[[], None]:
+    """One training step of a mono network (batch BATCH, random inputs at res x res, DSSIM, Adam)
+    as a function to call; AO's network unless net_shape says otherwise."""
     torch.manual_seed(0)
-    net = DeepShader(6, 1, 8, 6, 3)
-    x, y = torch.randn(BATCH, 6, res, res), torch.rand(BATCH, 1, res, res)
+    cin, u0, levels = net_shape
+    net = DeepShader(cin, 1, u0, levels, 3)
+    x, y = torch.randn(BATCH, cin, res, res), torch.rand(BATCH, 1, res, res)
     if layout != "contiguous":
         net = net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         x = x.contiguous(memory_format=torch.channels_last)
@@ -55,7 +66,7 @@ def ao_step(res: int, layout: str = "channels_last", precision: str = "fp32") ->
 
 def step_rate(res: int, layout: str, precision: str, steps: int = 6) -> float:
     """Samples/s of AO training steps on random inputs at res x res."""
-    step = ao_step(res, layout, precision)
+    step = unet_step(res, layout, precision)
     for _ in range(2):
         step()
     t = time.perf_counter()
