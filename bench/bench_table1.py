@@ -6,7 +6,8 @@ same-time shader on val; learning curves (val SSIM against steps and against tra
 the shaders' val SSIM as lines) and a quality-time plot (test SSIM against ms for every rung of
 every ladder, and the network at each trained width). Writes results/table1-<profile>.md, .json
 and the PNGs beside them, keeping the rows of effects whose runs are not here. Runs at other
-widths are found as runs/<effect>-u0<N>."""
+widths are found as runs/<effect>-u0<N>, reruns of the row's recipe from other seeds as
+runs/<effect>-s<N>."""
 
 from __future__ import annotations
 
@@ -119,7 +120,59 @@ def width_runs(runs: Path, effect: str) -> list[Path]:
     return sorted(p for p in runs.iterdir() if p.is_dir() and pattern.fullmatch(p.name))
 
 
-def effect_result(root: Path, effect: str, reach: float, rounds: int, device: str) -> dict:
+# Settings that leave what a run learns unchanged: a seed rerun may differ from its row's run
+# in these (and its seed) only.
+NOT_RECIPE = {"out", "seed", "threads", "device", "loader_workers", "cache_mb", "checkpoint_every"}
+
+
+def seed_runs(runs: Path, effect: str) -> list[Path]:
+    """The effect's evaluated run and its evaluated reruns from other seeds (`<effect>-s<N>`)."""
+    pattern = re.compile(rf"{re.escape(effect)}(-s\d+)?")
+    return sorted(
+        p for p in runs.iterdir() if pattern.fullmatch(p.name) and (p / "eval-test.json").is_file()
+    )
+
+
+def recipe_difference(run: Path, other: Path) -> str | None:
+    """The first training setting, other than the seed and the machine's, in which `other` was
+    not trained as `run` was ('u0 4, the row's run 8'), or None."""
+    a, b = dataclasses.asdict(read_config(run)), dataclasses.asdict(read_config(other))
+    a["data"], b["data"] = Path(a["data"]).resolve(), Path(b["data"]).resolve()
+    for key in a:
+        if key not in NOT_RECIPE and a[key] != b.get(key):
+            return f"{key} {b.get(key)}, the row's run {a[key]}"
+    return None
+
+
+def seed_scores(root: Path, effect: str) -> list[dict]:
+    """Test and held-out SSIM of the row's run and of each rerun from another seed; exit 2 on a
+    rerun trained with another recipe, whose spread would not be a seed's."""
+    run, found = root / "runs" / effect, seed_runs(root / "runs", effect)
+    for p in found:
+        differs = recipe_difference(run, p) if p != run else None
+        if differs:
+            print(
+                f"'{p}': trained with {differs}; expected the row's recipe with another --seed",
+                file=sys.stderr,
+            )
+            sys.exit(2)
+    scores = []
+    for p in found:
+        r = row(p)
+        scores.append(
+            {
+                "run": p.name,
+                "seed": read_config(p).seed,
+                "ssim": r["ssim"],
+                "holdout": None if r["holdout"] is None else r["holdout"][0],
+            }
+        )
+    return scores
+
+
+def effect_result(
+    root: Path, effect: str, seeds: list[dict], reach: float, rounds: int, device: str
+) -> dict:
     run, ds = root / "runs" / effect, root / effect
     table = json.loads((run / "eval-test.json").read_text())
     curve = val_curve(run)
@@ -157,6 +210,7 @@ def effect_result(root: Path, effect: str, reach: float, rounds: int, device: st
         "first_win_step": None if first is None else first["step"],
         "ladders": ladders,
         "widths": widths,
+        "seeds": seeds,
     }
 
 
@@ -206,6 +260,14 @@ def _f(v, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def spread(seeds: list[dict]) -> str:
+    """'3: 0.970 to 0.974' (seeds and the range of their test SSIM), '1' for one seed."""
+    if len(seeds) < 2:
+        return "1"
+    ssim = [s["ssim"] for s in seeds]
+    return f"{len(seeds)}: {min(ssim):.3f} to {max(ssim):.3f}"
+
+
 def carried(previous: Path, fresh: dict[str, dict]) -> dict[str, dict]:
     """This run's rows and, for every other effect, its row from the earlier results file with
     its own header, command and note: a rerun on a machine holding some rows' runs replaces
@@ -227,8 +289,8 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
     lines += [
         "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
         "| held-out: network / shader | checkpoint | trained | time to a shader | paper SSIM "
-        "| paper ms | measured |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| paper ms | seeds: test SSIM | measured |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for effect, r in rows.items():
         w, h = r["row"], r["row"]["holdout"]
@@ -244,7 +306,7 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
             f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
             f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} "
-            f"| {when(r['measured'])} |"
+            f"| {spread(r.get('seeds', []))} | {when(r['measured'])} |"
         )
     lines += ["", *[f"{r['note']}\n" for r in rows.values() if r["note"]], PRODUCTION, ""]
     plotted: dict[str, list[str]] = {}
@@ -257,7 +319,9 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         "the views' render seconds (data set and held-out set, summed per view) plus the "
         "training seconds to the first validation beating the best same-time shader on val. "
         "A row's measured column gives the date and commit of the bench run that measured it; "
-        "a rerun replaces the rows whose runs it finds and keeps the others. "
+        "a rerun replaces the rows whose runs it finds and keeps the others. Seeds: the row's "
+        "run and its reruns with another --seed (runs/EFFECT-sN), the range of their test SSIM; "
+        "the row itself is runs/EFFECT. "
         + " ".join(
             f"The quality-time plots of {', '.join(es)} {text}" for text, es in plotted.items()
         )
@@ -343,11 +407,15 @@ def main() -> None:
                 f"{flag} {bad[0]!r}: expected EFFECT={form} for one of {effects}", file=sys.stderr
             )
             sys.exit(2)
+    seeds = {e: seed_scores(root, e) for e in effects}
     with threads.using(args.threads) as choice:
         print(
             f"bench_table1: timing at {choice.threads} threads ({choice.reason})", file=sys.stderr
         )
-        results = {e: effect_result(root, e, args.reach, args.rounds, args.device) for e in effects}
+        results = {
+            e: effect_result(root, e, seeds[e], args.reach, args.rounds, args.device)
+            for e in effects
+        }
     head = machine_header(f"Table 1 at the {args.profile} profile")
     commands, notes = (
         dict(c.split("=", 1) for c in args.command),

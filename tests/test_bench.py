@@ -178,3 +178,50 @@ def test_bench_table1_counts_an_effects_widths_but_not_an_effect_named_alike(tmp
     (tmp_path / "do-u016").write_text("a file, not a run")
     assert [p.name for p in width_runs(tmp_path, "do")] == ["do", "do-u032", "do-u08"]
     assert [p.name for p in width_runs(tmp_path, "dof")] == ["dof", "dof-u08"]
+
+
+def _run_folder(path: Path, **settings) -> None:
+    """A run folder as `dsgen train` and `evaluate` leave it, without the checkpoints."""
+    import dataclasses
+    import json
+
+    from dsgen.learn.config import TrainConfig
+
+    path.mkdir(parents=True)
+    cfg = TrainConfig(**{"data": "../../aa", "out": str(path), "steps": 64000, "u0": 8, **settings})
+    (path / "config.json").write_text(json.dumps(dataclasses.asdict(cfg)))
+    (path / "eval-test.json").write_text(json.dumps({"overall": {"ssim": 0.97, "samples": 40}}))
+
+
+def test_bench_table1_finds_an_effects_seeds_and_says_how_far_apart_they_land(
+    tmp_path, monkeypatch
+):
+    """runs/aa-s1 and aa-s2 are seeds of aa's row; aa-u04 (a width), aa-s3 (not evaluated) and
+    aa-old are not; the recipe check passes another seed, threads and out, and names u0."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import recipe_difference, seed_runs, spread
+
+    _run_folder(tmp_path / "aa")
+    _run_folder(tmp_path / "aa-s1", seed=1, threads=1)
+    _run_folder(tmp_path / "aa-s2", seed=2)
+    _run_folder(tmp_path / "aa-u04", u0=4)
+    (tmp_path / "aa-s3").mkdir()
+    (tmp_path / "aa-old").mkdir()
+    assert [p.name for p in seed_runs(tmp_path, "aa")] == ["aa", "aa-s1", "aa-s2"]
+    assert recipe_difference(tmp_path / "aa", tmp_path / "aa-s1") is None
+    assert spread([{"ssim": 0.972}]) == spread([]) == "1"
+    assert spread([{"ssim": 0.972}, {"ssim": 0.969}, {"ssim": 0.975}]) == "3: 0.969 to 0.975"
+
+
+def test_bench_table1_refuses_a_seed_run_of_another_recipe_before_any_work(tmp_path):
+    """runs/aa-s1 trained at u0 4 is no seed of aa's u0-8 row: one line naming both, exit 2,
+    and the results file untouched."""
+    _run_folder(tmp_path / "runs" / "aa")
+    _run_folder(tmp_path / "runs" / "aa-s1", seed=1, u0=4)
+    results = BENCH / "results" / "table1-cpu.json"
+    before = results.stat().st_mtime_ns if results.exists() else None
+    got = run("--root", str(tmp_path), script="bench_table1.py")
+    assert got.returncode == 2, got.stderr
+    (line,) = got.stderr.splitlines()
+    assert "aa-s1" in line and "u0 4, the row's run 8" in line and "--seed" in line
+    assert (results.stat().st_mtime_ns if results.exists() else None) == before
