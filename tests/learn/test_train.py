@@ -3,6 +3,7 @@ of samples, evaluates, shades one sample and exports to ONNX."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import sys
@@ -154,6 +155,23 @@ def test_loader_splits_shards_across_ranks(datasets, monkeypatch):
         keys[rank] = [k for k, *_ in ds.samples()]
     assert keys[0] and keys[1] and not set(keys[0]) & set(keys[1])
     assert len(keys[0]) + len(keys[1]) == 3  # 4 views, val fraction 0.25
+
+
+def test_a_seeds_stream_is_no_other_seeds_stream_from_a_later_step(datasets):
+    """The batches of seed 200 are not seed 0's from its checkpoint at step 200 (a stream once
+    keyed by seed + step), and a (seed, start) pair gives the same batches every time."""
+
+    def stream(seed: int, start: int) -> list[torch.Tensor]:
+        ds = ShardDataset(datasets["gi"], "train", True, seed, crop=8, start=start)
+        return [x for x, _ in itertools.islice(iter(ds), 6)]
+
+    def same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
+        return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+    assert same(stream(0, 200), stream(0, 200))
+    assert not same(stream(0, 200), stream(200, 0))
+    assert not same(stream(0, 0), stream(1, 0))
+    assert not same(stream(0, 0), stream(0, 200))
 
 
 def test_evaluate_shade_and_export(datasets, tmp_path):

@@ -110,8 +110,13 @@ def _rank() -> tuple[int, int]:
     return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
 
 
+# Purposes of a stream's random numbers, so that no two draw the same numbers.
+_ORDER, _DRAWS = 1, 2
+
+
 class ShardDataset(IterableDataset):
-    """Examples of one split of a data set, forever (`loop`) or once, shuffled by `seed`."""
+    """Examples of one split of a data set, forever (`loop`) or once, shuffled by `seed`; a
+    training run's stream starts again at checkpoint step `start` as its resume does."""
 
     def __init__(
         self,
@@ -124,6 +129,7 @@ class ShardDataset(IterableDataset):
         crop: int = 0,
         cache_mb: int = 0,
         meta: manifest.Manifest | None = None,
+        start: int = 0,
     ):
         self.ds = Path(ds)
         if split not in SPLITS:
@@ -136,7 +142,7 @@ class ShardDataset(IterableDataset):
             raise ValueError(f"'{ds}' has no {split} samples")
         manifest.check_shards(self.ds, meta, (split,))
         self.transforms = online_transforms(self.spec) if online_augment else ("id",)
-        self.seed, self.loop, self.shuffle, self.crop = seed, loop, shuffle, crop
+        self.seed, self.start, self.loop, self.shuffle, self.crop = seed, start, loop, shuffle, crop
         self.cache_bytes, self._cached_bytes = cache_mb << 20, 0
         self._cache: dict[int, list] = {}
 
@@ -152,7 +158,8 @@ class ShardDataset(IterableDataset):
         part, parts = rank * workers + worker, world * workers
         order = np.arange(len(self.shards))
         if self.shuffle:
-            order = np.random.default_rng([self.seed, epoch]).permutation(order)
+            key = [self.seed, self.start, _ORDER, epoch]
+            order = np.random.default_rng(key).permutation(order)
         by_shard = len(order) >= parts
         index = 0
         for i in order[part::parts] if by_shard else order:
@@ -185,7 +192,9 @@ class ShardDataset(IterableDataset):
 
     def __iter__(self):
         info = get_worker_info()
-        rng = np.random.default_rng([self.seed, info.id if info else 0, _rank()[0]])
+        rng = np.random.default_rng(
+            [self.seed, self.start, _DRAWS, info.id if info else 0, _rank()[0]]
+        )
         buffer, epoch = [], 0
         while True:
             for _, arrays, ref, meta in self.samples(epoch):

@@ -224,10 +224,11 @@ def restore(
         Path(cfg.data),
         "train",
         cfg.augment == "online",
-        cfg.seed + step,
+        cfg.seed,
         crop=cfg.crop,
         cache_mb=cfg.cache_mb,
         meta=meta,
+        start=step,
     )
     has_val = rank == 0 and bool(meta.split_shards("val"))
     val_ds = (
@@ -352,7 +353,7 @@ def loop(
             if step % cfg.checkpoint_every == 0:
                 # The stream restarts from (seed, step) at every checkpoint, as a resumed run
                 # starts it, so a run killed and resumed trains on the same batches.
-                s.train_ds.seed = cfg.seed + step
+                s.train_ds.start = step
                 batches = _batches(s.train_ds, cfg)
             if rank > 0:
                 if stop.name:  # rank 0 saves the checkpoint
