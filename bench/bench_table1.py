@@ -113,11 +113,16 @@ def quality_time(
     return ladders, {run: ms[f"net:{run}"] for run in nets}
 
 
-def width_runs(runs: Path, effect: str) -> list[Path]:
-    """The effect's run and its runs at other widths (`<effect>-u0<N>`), not another effect's
-    whose name starts alike (do and dof)."""
-    pattern = re.compile(rf"{re.escape(effect)}(-u0\d+)?")
+def named_runs(runs: Path, effect: str, suffix: str) -> list[Path]:
+    """The effect's run folder and those named `<effect><suffix>` (a regex), not another
+    effect's whose name starts alike (do and dof)."""
+    pattern = re.compile(rf"{re.escape(effect)}({suffix})?")
     return sorted(p for p in runs.iterdir() if p.is_dir() and pattern.fullmatch(p.name))
+
+
+def width_runs(runs: Path, effect: str) -> list[Path]:
+    """The effect's run and its runs at other widths (`<effect>-u0<N>`)."""
+    return named_runs(runs, effect, r"-u0\d+")
 
 
 # Settings that leave what a run learns unchanged: a seed rerun may differ from its row's run
@@ -127,10 +132,7 @@ NOT_RECIPE = {"out", "seed", "threads", "device", "loader_workers", "cache_mb", 
 
 def seed_runs(runs: Path, effect: str) -> list[Path]:
     """The effect's evaluated run and its evaluated reruns from other seeds (`<effect>-s<N>`)."""
-    pattern = re.compile(rf"{re.escape(effect)}(-s\d+)?")
-    return sorted(
-        p for p in runs.iterdir() if pattern.fullmatch(p.name) and (p / "eval-test.json").is_file()
-    )
+    return [p for p in named_runs(runs, effect, r"-s\d+") if (p / "eval-test.json").is_file()]
 
 
 def recipe_difference(run: Path, other: Path) -> str | None:
