@@ -14,6 +14,7 @@ import torch
 
 from dsgen import augment
 from dsgen.effects import EFFECTS, RENDERED
+from dsgen.learn import train as train_mod
 from dsgen.learn.loader import ShardDataset, examples
 from dsgen.learn.runs import load_model
 from dsgen.learn.train import TrainConfig, train
@@ -71,9 +72,29 @@ def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
     assert {r["split"] for r in rows} == {"train", "val"} and rows[-1]["step"] == 4
 
 
+@pytest.mark.parametrize(
+    ("precision", "device", "bf16", "said"),
+    [
+        ("auto", "cpu", True, ("bf16", "--precision auto: this CPU has BF16")),
+        ("auto", "cpu", False, ("fp32", "--precision auto: this CPU has no BF16")),
+        ("auto", "cuda", False, ("fp16", "--precision auto on CUDA")),
+        ("bf16", "cpu", False, ("bf16", "--precision")),
+    ],
+)
+def test_precision_auto_follows_the_hardware(monkeypatch, precision, device, bf16, said):
+    """'auto' is bf16 only where the CPU has it natively (emulated bf16 is slower than fp32), fp16
+    on CUDA; an explicit choice is kept; the autocast dtype follows the same choice."""
+    monkeypatch.setattr(train_mod, "cpu_has_bf16", lambda: bf16)
+    dev = torch.device(device)
+    assert train_mod.precision_choice(precision, dev) == said
+    dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
+    assert train_mod.autocast_dtype(precision, dev) is dtypes[said[0]]
+
+
 def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monkeypatch, capfd):
     """Chosen on a quiet machine, the count drops when other work turns up mid-run: said on
-    stderr with the step, and every train row records the count it ran at."""
+    stderr with the step, and every train row records the count it ran at; the precision is
+    said too."""
     from dsgen import threads
 
     if threads.cores() < 2:
@@ -83,10 +104,12 @@ def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monke
     monkeypatch.setattr(threads, "others_busy", lambda window_s=0.2: 0.0)  # quiet at the start
     monkeypatch.setattr(threads.Watch, "others", lambda self: 9.0)  # then busy
     monkeypatch.setattr(threads, "REFIT_S", 0.0)
+    monkeypatch.setattr(train_mod, "cpu_has_bf16", lambda: False)  # and the precision is said
     cfg = TrainConfig(data=str(datasets["ao"]), out=str(tmp_path / "run"), steps=20, batch_size=2)
     train(cfg, show_progress=False)
     err = capfd.readouterr().err
     assert f"train: {threads.cores()} CPU threads (other processes use 0.0 of" in err
+    assert "train: fp32 (--precision auto: this CPU has no BF16)" in err.splitlines()
     assert "train: 1 CPU threads (other processes use 9.0 of" in err and "from step 1\n" in err
     rows = [json.loads(line) for line in (tmp_path / "run/metrics.jsonl").read_text().splitlines()]
     assert [r["threads"] for r in rows if r["split"] == "train"] == [1, 1]

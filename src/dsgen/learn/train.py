@@ -77,16 +77,22 @@ def cpu_has_bf16() -> bool:
     return bool(flags & {"avx512_bf16", "amx_bf16"})
 
 
+def precision_choice(precision: str, device: torch.device) -> tuple[str, str]:
+    """The precision a --precision runs at on a device, and why: 'auto' is fp16 on CUDA, bf16 on
+    CPUs with native bfloat16 (faster there, the same SSIM: docs/training.md), else fp32."""
+    if precision != "auto":
+        return precision, "--precision"
+    if device.type == "cuda":
+        return "fp16", "--precision auto on CUDA"
+    if cpu_has_bf16():
+        return "bf16", "--precision auto: this CPU has BF16"
+    return "fp32", "--precision auto: this CPU has no BF16"
+
+
 def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
-    """The autocast dtype of a --precision on a device; None: full fp32. 'auto': fp16 on CUDA,
-    bf16 on CPUs with native bfloat16 (faster here, the same SSIM: README), else
-    fp32."""
-    if precision == "auto":
-        if device.type == "cuda":
-            precision = "fp16"
-        else:
-            precision = "bf16" if cpu_has_bf16() else "fp32"
-    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+    """The autocast dtype of a --precision on a device; None: full fp32."""
+    name, _ = precision_choice(precision, device)
+    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[name]
 
 
 def _optimiser(cfg: TrainConfig, params):
@@ -277,6 +283,7 @@ def _train(
         atomic_write(run / CONFIG, json.dumps(saved, indent=2))
         if device.type == "cpu":  # said once the run folder is there: errors stay one line
             print(f"train: {choice.threads} CPU threads ({choice.reason})", file=sys.stderr)
+        print("train: {} ({})".format(*precision_choice(cfg.precision, device)), file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None
     refit = threads.Refit(choice) if device.type == "cpu" and world == 1 else None
     try:
