@@ -83,12 +83,12 @@ def test_every_effect_trains_two_steps_and_resumes(datasets, tmp_path, name):
 )
 def test_precision_auto_follows_the_hardware(monkeypatch, precision, device, bf16, said):
     """'auto' is bf16 only where the CPU has it natively (emulated bf16 is slower than fp32), fp16
-    on CUDA; an explicit choice is kept; the autocast dtype follows the same choice."""
+    on CUDA; an explicit choice is kept; the trainer's autocast dtype follows the same choice."""
     monkeypatch.setattr(train_mod, "cpu_has_bf16", lambda: bf16)
     dev = torch.device(device)
     assert train_mod.precision_choice(precision, dev) == said
     dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
-    assert train_mod.autocast_dtype(precision, dev) is dtypes[said[0]]
+    assert train_mod.AUTOCAST[train_mod.precision_choice(precision, dev)[0]] is dtypes[said[0]]
 
 
 def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monkeypatch, capfd):

@@ -89,10 +89,12 @@ def precision_choice(precision: str, device: torch.device) -> tuple[str, str]:
     return "fp32", "--precision auto: this CPU has no BF16"
 
 
-def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
-    """The autocast dtype of a --precision on a device; None: full fp32."""
-    name, _ = precision_choice(precision, device)
-    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[name]
+AUTOCAST: dict[str, torch.dtype | None] = {
+    "fp32": None,
+    "bf16": torch.bfloat16,
+    "fp16": torch.float16,
+}
+"""The autocast dtype of each precision; None: full fp32."""
 
 
 def _optimiser(cfg: TrainConfig, params):
@@ -277,17 +279,21 @@ def _train(
     if world > 1:
         torch.distributed.barrier()  # every rank checked before rank 0 writes
     run = Path(cfg.out)
+    precision, why = precision_choice(cfg.precision, device)
     if rank == 0:
         run.mkdir(parents=True, exist_ok=True)
         saved = {**stored(cfg, run), **run_info(meta)}
         atomic_write(run / CONFIG, json.dumps(saved, indent=2))
         if device.type == "cpu":  # said once the run folder is there: errors stay one line
             print(f"train: {choice.threads} CPU threads ({choice.reason})", file=sys.stderr)
-        print("train: {} ({})".format(*precision_choice(cfg.precision, device)), file=sys.stderr)
+        print(f"train: {precision} ({why})", file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None
     refit = threads.Refit(choice) if device.type == "cpu" and world == 1 else None
+    amp = AUTOCAST[precision]
     try:
-        last = loop(cfg, session, device, rank, log, val_spp, run_info(meta), show_progress, refit)
+        last = loop(
+            cfg, session, device, amp, rank, log, val_spp, run_info(meta), show_progress, refit
+        )
     finally:
         if log:
             log.close()
@@ -303,6 +309,7 @@ def loop(
     cfg: TrainConfig,
     s: Session,
     device: torch.device,
+    amp: torch.dtype | None,
     rank: int,
     log: Log | None,
     val_spp: int,
@@ -311,9 +318,9 @@ def loop(
     refit: threads.Refit | None = None,
 ) -> dict:
     """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0, the
-    CPU thread count kept fitting the load (`refit`); the last metrics."""
+    CPU thread count kept fitting the load (`refit`), under autocast to `amp` (None: fp32); the
+    last metrics."""
     run = Path(cfg.out)
-    amp = autocast_dtype(cfg.precision, device)
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     loss_fn = get_loss(cfg.loss)
     batches = _batches(s.train_ds, cfg)
