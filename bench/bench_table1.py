@@ -54,6 +54,14 @@ def val_curve(run: Path) -> list[dict]:
     return out
 
 
+def precisions(run: Path) -> str | None:
+    """The precisions a run's train rows record, in the order it ran them ('bf16 then fp32' for
+    a run resumed on a CPU without BF16); None for a run from before rows recorded it."""
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    ran = dict.fromkeys(r["precision"] for r in rows if r["split"] == "train" and "precision" in r)
+    return " then ".join(ran) or None
+
+
 def render_s(ds: Path) -> float:
     """Seconds the data set's views took to render (per-view times summed: no start-up)."""
     total = 0.0
@@ -203,6 +211,7 @@ def effect_result(
         "trained": {
             "steps": cfg.steps,
             "threads": cfg.threads,
+            "precision": precisions(run),
             "train_min": curve[-1]["train_s"] / 60 if curve and curve[-1]["train_s"] else None,
         },
         "curve": curve,
@@ -301,7 +310,10 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         threads = {None: "", 0: ", auto threads", 1: ", 1 thread"}.get(
             t["threads"], f", {t['threads']} threads"
         )
-        trained = f"{t['steps'] // 1000} k steps{threads}, {_f(t['train_min'], '.0f')} min"
+        precision = f", {t['precision']}" if t.get("precision") else ""
+        trained = (
+            f"{t['steps'] // 1000} k steps{threads}{precision}, {_f(t['train_min'], '.0f')} min"
+        )
         lines.append(
             f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
             f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "

@@ -225,3 +225,28 @@ def test_bench_table1_refuses_a_seed_run_of_another_recipe_before_any_work(tmp_p
     (line,) = got.stderr.splitlines()
     assert "aa-s1" in line and "u0 4, the row's run 8" in line and "--seed" in line
     assert (results.stat().st_mtime_ns if results.exists() else None) == before
+
+
+def test_bench_table1_says_the_precisions_a_run_trained_at(tmp_path, monkeypatch):
+    """A run resumed on a CPU without BF16 trained 'bf16 then fp32', said in the trained
+    column; a run from before the rows recorded it says none, and its row no precision."""
+    import json
+
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import markdown, precisions
+
+    rows = [
+        {"step": 10, "split": "train", "precision": "bf16"},
+        {"step": 20, "split": "val", "dssim": 0.1},
+        {"step": 20, "split": "train", "precision": "bf16"},
+        {"step": 30, "split": "train", "precision": "fp32"},
+    ]
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert precisions(tmp_path) == "bf16 then fp32"
+    (tmp_path / "metrics.jsonl").write_text(json.dumps({"step": 10, "split": "train"}) + "\n")
+    assert precisions(tmp_path) is None
+    ran = {e: _row(e, "2026-12-22", "ccccccc", 0.9) for e in ("ao", "aa")}
+    ran["aa"]["trained"]["precision"] = "fp32"
+    text = "\n".join(markdown(ran, ran["aa"]["measured"]))
+    assert "| 32 k steps, 2 threads, fp32, 70 min |" in text
+    assert "| 32 k steps, 2 threads, 70 min |" in text

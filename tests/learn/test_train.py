@@ -94,7 +94,7 @@ def test_precision_auto_follows_the_hardware(monkeypatch, precision, device, bf1
 def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monkeypatch, capfd):
     """Chosen on a quiet machine, the count drops when other work turns up mid-run: said on
     stderr with the step, and every train row records the count it ran at; the precision is
-    said too."""
+    said and recorded too."""
     from dsgen import threads
 
     if threads.cores() < 2:
@@ -113,6 +113,7 @@ def test_training_refits_its_threads_when_load_arrives(datasets, tmp_path, monke
     assert "train: 1 CPU threads (other processes use 9.0 of" in err and "from step 1\n" in err
     rows = [json.loads(line) for line in (tmp_path / "run/metrics.jsonl").read_text().splitlines()]
     assert [r["threads"] for r in rows if r["split"] == "train"] == [1, 1]
+    assert {r["precision"] for r in rows if r["split"] == "train"} == {"fp32"}
     saved = json.loads((tmp_path / "run/config.json").read_text())
     assert saved["threads"] == 0  # the count follows the load, in a resumed run too
 

@@ -289,11 +289,9 @@ def _train(
         print(f"train: {precision} ({why})", file=sys.stderr)
     log = Log(run, session.step) if rank == 0 else None
     refit = threads.Refit(choice) if device.type == "cpu" and world == 1 else None
-    amp = AUTOCAST[precision]
+    info = run_info(meta)
     try:
-        last = loop(
-            cfg, session, device, amp, rank, log, val_spp, run_info(meta), show_progress, refit
-        )
+        last = loop(cfg, session, device, precision, rank, log, val_spp, info, show_progress, refit)
     finally:
         if log:
             log.close()
@@ -309,7 +307,7 @@ def loop(
     cfg: TrainConfig,
     s: Session,
     device: torch.device,
-    amp: torch.dtype | None,
+    precision: str,
     rank: int,
     log: Log | None,
     val_spp: int,
@@ -318,9 +316,10 @@ def loop(
     refit: threads.Refit | None = None,
 ) -> dict:
     """Optimiser steps up to `cfg.steps`, with logs, validation and checkpoints on rank 0, the
-    CPU thread count kept fitting the load (`refit`), under autocast to `amp` (None: fp32); the
-    last metrics."""
+    CPU thread count kept fitting the load (`refit`), at `precision` (a key of AUTOCAST), which
+    every train row records; the last metrics."""
     run = Path(cfg.out)
+    amp = AUTOCAST[precision]
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     loss_fn = get_loss(cfg.loss)
     batches = _batches(s.train_ds, cfg)
@@ -362,6 +361,7 @@ def loop(
                 "samples_per_s": rate,
                 "lr": s.optimiser.param_groups[0]["lr"],
                 "train_s": elapsed,
+                "precision": precision,
                 **({"threads": torch.get_num_threads()} if device.type == "cpu" else {}),
             }
             if step % cfg.checkpoint_every == 0:
