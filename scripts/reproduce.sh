@@ -26,12 +26,14 @@ main() {
         ;;
     cpu)  # 10 train scenes x 50 views at 256 px, 256-spp test references; steps fit two hours:
         # ao and aa (u0 8) 64 k, the u0-16 networks, 2 to 3 times slower per step, 32 k; dof's
-        # 26 k (4 steps/s on 2 cores after an 11-min render); ibl's per-pixel
+        # 26 k (4 steps/s on 2 cores after an 11-min render); multi's 20 k (3.3 to 4.9
+        # steps/s, its 14 input channels, after a 10- to 12-min render); ibl's per-pixel
         # u0-300 network 12 k (2.2 steps/s in fp32 on 2 cores: 300 features a pixel)
         render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
         case "$effect" in
         ao | aa) steps=64000 ;;
         dof) steps=26000 ;;
+        multi) steps=20000 ;;
         ibl) steps=12000 ;;
         *) steps=32000 ;;
         esac

@@ -42,12 +42,19 @@ def reproduce(tmp_path: Path, *args: str, edit: bool = False) -> tuple[int, str,
 
 @pytest.mark.parametrize(
     ("effect", "steps"),
-    [("ao", 64000), ("aa", 64000), ("gi", 32000), ("dof", 26000), ("ibl", 12000)],
+    [
+        ("ao", 64000),
+        ("aa", 64000),
+        ("gi", 32000),
+        ("dof", 26000),
+        ("multi", 20000),
+        ("ibl", 12000),
+    ],
 )
 def test_the_cpu_profile_renders_trains_evaluates_and_reports(tmp_path, effect, steps):
     """Render, the held-out render, train to the profile's steps (u0-8 networks twice the u0-16
-    ones', dof's slower u0-16 network 13/16 and ibl's per-pixel u0-300 network 3/8 of them, to fit
-    two hours), evaluate on test and held-out, report: once each, in that order."""
+    ones', dof's slower u0-16 network 13/16, multi's 5/8 and ibl's per-pixel u0-300 network 3/8
+    of them, to fit two hours), evaluate on test and held-out, report: once each, in that order."""
     code, err, calls = reproduce(tmp_path, effect, "cpu")
     assert code == 0, err
     assert [c.split()[0] for c in calls] == [
