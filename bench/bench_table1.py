@@ -29,7 +29,7 @@ from dsgen.assess.evaluate import Method, method, score_baseline
 from dsgen.assess.report import PAPER, row
 from dsgen.learn.config import pick_device
 from dsgen.learn.loader import ShardDataset
-from dsgen.learn.runs import Trained, load_model, read_config
+from dsgen.learn.runs import Trained, load_model, read_config, read_metrics
 from dsgen.storage import manifest
 
 PRODUCTION = (
@@ -39,10 +39,9 @@ PRODUCTION = (
 )
 
 
-def val_curve(run: Path) -> list[dict]:
+def val_curve(rows: list[dict]) -> list[dict]:
     """Val rows of a run's metrics: step, training seconds (from the nearest train row when the
     val row predates recording it), SSIM = 1 - 2 DSSIM."""
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
     train_s = {r["step"]: r["train_s"] for r in rows if r["split"] == "train" and "train_s" in r}
     out = []
     for r in rows:
@@ -54,10 +53,9 @@ def val_curve(run: Path) -> list[dict]:
     return out
 
 
-def precisions(run: Path) -> str | None:
+def precisions(rows: list[dict]) -> str | None:
     """The precisions a run's train rows record, in the order it ran them ('bf16 then fp32' for
     a run resumed on a CPU without BF16); None for a run from before rows recorded it."""
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
     ran = dict.fromkeys(r["precision"] for r in rows if r["split"] == "train" and "precision" in r)
     return " then ".join(ran) or None
 
@@ -185,7 +183,8 @@ def effect_result(
 ) -> dict:
     run, ds = root / "runs" / effect, root / effect
     table = json.loads((run / "eval-test.json").read_text())
-    curve = val_curve(run)
+    metrics = read_metrics(run)
+    curve = val_curve(metrics)
     shaders = same_time_val(ds, table)
     best = max(shaders.values(), default=None)
     first = next((c for c in curve if best is not None and c["ssim"] > best), None)
@@ -211,7 +210,7 @@ def effect_result(
         "trained": {
             "steps": cfg.steps,
             "threads": cfg.threads,
-            "precision": precisions(run),
+            "precision": precisions(metrics),
             "train_min": curve[-1]["train_s"] / 60 if curve and curve[-1]["train_s"] else None,
         },
         "curve": curve,

@@ -235,6 +235,8 @@ def test_bench_table1_says_the_precisions_a_run_trained_at(tmp_path, monkeypatch
     monkeypatch.syspath_prepend(str(BENCH))
     from bench_table1 import markdown, precisions
 
+    from dsgen.learn.runs import read_metrics
+
     rows = [
         {"step": 10, "split": "train", "precision": "bf16"},
         {"step": 20, "split": "val", "dssim": 0.1},
@@ -242,9 +244,9 @@ def test_bench_table1_says_the_precisions_a_run_trained_at(tmp_path, monkeypatch
         {"step": 30, "split": "train", "precision": "fp32"},
     ]
     (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    assert precisions(tmp_path) == "bf16 then fp32"
+    assert precisions(read_metrics(tmp_path)) == "bf16 then fp32"
     (tmp_path / "metrics.jsonl").write_text(json.dumps({"step": 10, "split": "train"}) + "\n")
-    assert precisions(tmp_path) is None
+    assert precisions(read_metrics(tmp_path)) is None
     ran = {e: _row(e, "2026-12-22", "ccccccc", 0.9) for e in ("ao", "aa")}
     ran["aa"]["trained"]["precision"] = "fp32"
     text = "\n".join(markdown(ran, ran["aa"]["measured"]))

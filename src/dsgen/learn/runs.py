@@ -91,6 +91,12 @@ TB_SCALARS = ("loss", "dssim", "samples_per_s", "lr")
 """Metrics rows' keys that TensorBoard plots, per split."""
 
 
+def read_metrics(run: Path) -> list[dict]:
+    """The rows a run's Log wrote to metrics.jsonl, in order."""
+    lines = (run / METRICS).read_text().splitlines()
+    return [json.loads(x) for x in lines if x.strip()]
+
+
 class Log:
     """Metrics as JSON lines and CSV; with tensorboard installed
     (`dsgen-deep-shading[tensorboard]`) also TensorBoard scalars (train loss, samples/s and
