@@ -288,8 +288,10 @@ def carried(previous: Path, fresh: dict[str, dict]) -> dict[str, dict]:
 
 
 def when(head: list[str]) -> str:
-    """'date, commit' from a machine header."""
-    return f"{head[0].split()[-2]}, {head[2].removeprefix('# commit ')}"
+    """'date, CPU, commit' from a machine header: rows carried from other runs may come from
+    another machine, and an absolute time means nothing without its CPU."""
+    cpu = head[1].removeprefix("# ").split(", ")[0]
+    return f"{head[0].split()[-2]}, {cpu}, {head[2].removeprefix('# commit ')}"
 
 
 def markdown(rows: dict, head: list[str]) -> list[str]:
@@ -331,7 +333,8 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         "(lowest val DSSIM), scored once on test and once on the held-out set. Time to a shader: "
         "the views' render seconds (data set and held-out set, summed per view) plus the "
         "training seconds to the first validation beating the best same-time shader on val. "
-        "A row's measured column gives the date and commit of the bench run that measured it; "
+        "A row's measured column gives the date, CPU and commit of the bench run that measured "
+        "it (the header above names the machine of the last run only); "
         "a rerun replaces the rows whose runs it finds and keeps the others. Seeds: the row's "
         "run and its reruns with another --seed (runs/EFFECT-sN), the range of their test SSIM; "
         "the row itself is runs/EFFECT. "

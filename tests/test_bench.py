@@ -116,10 +116,10 @@ def test_bench_table1_refuses_a_command_for_an_effect_it_does_not_measure(tmp_pa
     assert "--command 'ao=x'" in line and "['dof']" in line
 
 
-def _row(effect: str, date: str, commit: str, ssim: float) -> dict:
+def _row(effect: str, date: str, commit: str, ssim: float, cpu: str = "AMD EPYC") -> dict:
     head = [
         f"# Table 1 at the cpu profile  {date}  vm",
-        "# AMD EPYC, 2 threads",
+        f"# {cpu}, 2 threads",
         f"# commit {commit}",
     ]
     return {
@@ -144,7 +144,7 @@ def _row(effect: str, date: str, commit: str, ssim: float) -> dict:
 
 def test_bench_table1_keeps_the_rows_whose_runs_are_not_here(tmp_path, monkeypatch):
     """A rerun that finds only dof's run replaces dof's row and keeps ao's and do's, each with its
-    own date, commit, command and note, in the paper's order."""
+    own date, CPU, commit, command and note, in the paper's order."""
     import json
 
     monkeypatch.syspath_prepend(str(BENCH))
@@ -153,15 +153,17 @@ def test_bench_table1_keeps_the_rows_whose_runs_are_not_here(tmp_path, monkeypat
     previous = tmp_path / "table1-cpu.json"
     old = {e: _row(e, "2026-12-20", "aaaaaaa", 0.5) for e in ("do", "dof", "ao")}
     previous.write_text(json.dumps({"header": [], "results": old}))
-    fresh = {"dof": _row("dof", "2026-12-21", "bbbbbbb", 0.9)}
+    fresh = {"dof": _row("dof", "2026-12-21", "bbbbbbb", 0.9, "Intel(R) Xeon(R) @ 2.00GHz")}
     rows = carried(previous, fresh)
     assert list(rows) == ["ao", "dof", "do"]
     assert rows["ao"] == old["ao"] and rows["do"] == old["do"] and rows["dof"] == fresh["dof"]
     assert carried(tmp_path / "none.json", fresh) == fresh
     text = "\n".join(markdown(rows, fresh["dof"]["measured"]))
     table = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
-    assert table["| ao"].endswith("| 2026-12-20, aaaaaaa |") and "| 0.500 |" in table["| ao"]
-    assert table["| dof"].endswith("| 2026-12-21, bbbbbbb |") and "| 0.900 |" in table["| dof"]
+    assert table["| ao"].endswith("| 2026-12-20, AMD EPYC, aaaaaaa |")
+    assert "| 0.500 |" in table["| ao"]
+    assert table["| dof"].endswith("| 2026-12-21, Intel(R) Xeon(R) @ 2.00GHz, bbbbbbb |")
+    assert "| 0.900 |" in table["| dof"]
     for words in ("ao note from 2026-12-20", "dof note from 2026-12-21", "bench run of 2026-12-20"):
         assert words in text
     assert "plots of ao, do plotted on 2026-12-20" in text
