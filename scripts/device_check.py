@@ -79,6 +79,8 @@ def rendered_effects(names: str) -> list[str]:
 
 def train_check(work: Path, device: str, precision: str) -> tuple[bool, str]:
     """40 training steps of the ao network on the device at `precision`: finite, falling loss."""
+    from dsgen.learn.runs import read_metrics
+
     ds = work / "ao-train"
     done = dsgen("render", "--effect", "ao", "--scenes", "courtyard", "--views", "8",
                  "--val-fraction", "0.25", "--test-views", "0", "--res", "64", "--spp", "16",
@@ -90,8 +92,7 @@ def train_check(work: Path, device: str, precision: str) -> tuple[bool, str]:
                  device, "--precision", precision, "--val-every", "20", "--crop", "64")  # fmt: skip
     if done.returncode != 0:
         return False, f"train failed: {done.stderr[-400:]}"
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
-    losses = [r["loss"] for r in rows if r.get("split") == "train"]
+    losses = [r["loss"] for r in read_metrics(run) if r.get("split") == "train"]
     ok = bool(losses) and np.all(np.isfinite(losses)) and losses[-1] < losses[0]
     return ok, f"{len(losses)} losses, first {losses[0]:.4f}, last {losses[-1]:.4f}"
 
