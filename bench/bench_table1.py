@@ -230,6 +230,7 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
 
     curve = result["curve"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -256,6 +257,10 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
     for w in nets:
         ax.annotate(f"u0 {w['u0']}", (w["ms"], w["ssim"]), fontsize=7)
     ax.set_xscale("log")
+    # Plain ms at 1, 2, 5 per decade: the default labels every minor tick of a short decade.
+    ax.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(ticker.NullFormatter())
     ax.set_xlabel("ms per 768 x 512 frame")
     ax.set_ylabel("test SSIM")
     ax.legend(fontsize=7)
@@ -307,6 +312,7 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
     for effect, r in rows.items():
         w, h = r["row"], r["row"]["holdout"]
         held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
+        over = "" if w["same_time"] or w["baseline_ms"] is None else " (over)"
         ttl, t = r["time_to_shader_s"], r["trained"]
         threads = {None: "", 0: ", auto threads", 1: ", 1 thread"}.get(
             t["threads"], f", {t['threads']} threads"
@@ -318,7 +324,7 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         lines.append(
             f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
             f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
-            f"| {_f(w['baseline_ms'], '.1f')} | {held} | {w['chosen']} | {trained} "
+            f"| {_f(w['baseline_ms'], '.1f')}{over} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
             f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} "
             f"| {spread(r.get('seeds', []))} | {when(r['measured'])} |"
@@ -337,7 +343,8 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         "it (the header above names the machine of the last run only); "
         "a rerun replaces the rows whose runs it finds and keeps the others. Seeds: the row's "
         "run and its reruns with another --seed (runs/EFFECT-sN), the range of their test SSIM; "
-        "the row itself is runs/EFFECT. "
+        "the row itself is runs/EFFECT. A shader's ms marked (over) is its cheapest setting, "
+        "still over the network's time. "
         + " ".join(
             f"The quality-time plots of {', '.join(es)} {text}" for text, es in plotted.items()
         )

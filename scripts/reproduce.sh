@@ -11,7 +11,7 @@ set -euo pipefail
 # this file in place during a two-hour run would otherwise run whatever lands at its offset
 # (and `exit` on the same line stops it reading on once main returns).
 main() {
-    local effect profile dsgen data run holdout steps render train extra
+    local effect profile dsgen data run holdout steps render train extra recipe
     effect=${1:?usage: reproduce.sh EFFECT quick|cpu|paper}
     profile=${2:-cpu}
     dsgen=${DSGEN:-.venv/bin/dsgen}
@@ -28,16 +28,20 @@ main() {
         # ao and aa (u0 8) 64 k, the u0-16 networks, 2 to 3 times slower per step, 32 k; dof's
         # 26 k (4 steps/s on 2 cores after an 11-min render); multi's 20 k (3.3 to 4.9
         # steps/s, its 14 input channels, after a 10- to 12-min render); ibl's per-pixel
-        # u0-300 network 12 k (2.2 steps/s in fp32 on 2 cores: 300 features a pixel)
+        # u0-300 network 12 k (2.2 steps/s in fp32 on 2 cores: 300 features a pixel); gi at
+        # u0 8, lr 0.001, 40 k: over u0 16's SSIM at a third of its frame time, 46 min on an
+        # AVX2 EPYC (val 0.703 against 0.692 at lr 0.003)
         render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
+        recipe=()
         case "$effect" in
         ao | aa) steps=64000 ;;
+        gi) steps=40000 recipe=(--u0 8 --lr 0.001) ;;
         dof) steps=26000 ;;
         multi) steps=20000 ;;
         ibl) steps=12000 ;;
         *) steps=32000 ;;
         esac
-        train=(--steps "$steps" --batch-size 8 --val-every 2000 --val-batches 64)
+        train=(--steps "$steps" --batch-size 8 --val-every 2000 --val-batches 64 "${recipe[@]}")
         ;;
     paper)  # Sec. 4.1: 10 x 1,000 views, the effect's resolution and spp; 100 k iterations (Sec. 6)
         render=(--views 1000 --test-views 250)

@@ -129,6 +129,7 @@ def _row(effect: str, date: str, commit: str, ssim: float, cpu: str = "AMD EPYC"
             "baseline_ssim": 0.7,
             "network_ms": 100.0,
             "baseline_ms": 90.0,
+            "same_time": True,
             "holdout": None,
             "chosen": "step 10 (lowest val DSSIM)",
         },
@@ -254,3 +255,22 @@ def test_bench_table1_says_the_precisions_a_run_trained_at(tmp_path, monkeypatch
     text = "\n".join(markdown(ran, ran["aa"]["measured"]))
     assert "| 32 k steps, 2 threads, fp32, 70 min |" in text
     assert "| 32 k steps, 2 threads, 70 min |" in text
+
+
+def test_bench_table1_marks_a_shader_whose_cheapest_setting_is_over_the_network_time(
+    tmp_path, monkeypatch
+):
+    """A row whose shader could not be brought down to the network's time says (over) beside
+    its ms; a same-time row does not."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import markdown
+
+    ran = {e: _row(e, "2026-12-25", "ddddddd", 0.8) for e in ("ao", "do")}
+    ran["do"]["row"].update(same_time=False, baseline_ms=325.0)
+    table = {
+        line.split(" | ")[0]: line
+        for line in markdown(ran, ran["do"]["measured"])
+        if line.startswith("| ")
+    }
+    assert "| 100.0 | 325.0 (over) |" in table["| do"]
+    assert "| 100.0 | 90.0 |" in table["| ao"]
