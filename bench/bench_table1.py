@@ -26,7 +26,7 @@ from dsgen import threads
 from dsgen.assess import timing
 from dsgen.assess.baselines.base import Frame
 from dsgen.assess.evaluate import Method, method, score_baseline
-from dsgen.assess.report import PAPER, row
+from dsgen.assess.report import PAPER, baseline_ms, row
 from dsgen.learn.config import pick_device
 from dsgen.learn.loader import ShardDataset
 from dsgen.learn.runs import Trained, load_model, read_config, read_metrics
@@ -312,7 +312,6 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
     for effect, r in rows.items():
         w, h = r["row"], r["row"]["holdout"]
         held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
-        over = "" if w["same_time"] or w["baseline_ms"] is None else " (over)"
         ttl, t = r["time_to_shader_s"], r["trained"]
         threads = {None: "", 0: ", auto threads", 1: ", 1 thread"}.get(
             t["threads"], f", {t['threads']} threads"
@@ -324,7 +323,7 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         lines.append(
             f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
             f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
-            f"| {_f(w['baseline_ms'], '.1f')}{over} | {held} | {w['chosen']} | {trained} "
+            f"| {baseline_ms(w)} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
             f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} "
             f"| {spread(r.get('seeds', []))} | {when(r['measured'])} |"

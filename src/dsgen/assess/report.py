@@ -89,6 +89,12 @@ def _f(v, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def baseline_ms(r: dict) -> str:
+    """A row's baseline ms, marked (over) where even its cheapest setting exceeds the network's."""
+    over = "" if r["same_time"] or r["baseline_ms"] is None else " (over)"
+    return f"{_f(r['baseline_ms'], '.1f')}{over}"
+
+
 def markdown(rows: list[dict]) -> str:
     """The rows as a Markdown table, the paper's SSIM and ms beside ours."""
     head = (
@@ -99,13 +105,12 @@ def markdown(rows: list[dict]) -> str:
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        over = "" if r["same_time"] or r["baseline_ms"] is None else " (over)"
         lines.append(
             f"| {r['effect']} | {r['inputs']} | {'yes' if r['mono'] else 'no'} | {r['u0']} "
             f"| {r['levels']} | {r['kernel']} | {r['params']:,} | {_f(r['ssim'], '.3f')} "
             f"| {r['baseline'] or '-'} | {_f(r['baseline_ssim'], '.3f')} "
             f"| {_f(r['trivial_ssim'], '.3f')} | {_f(r['network_ms'], '.1f')} "
-            f"| {_f(r['baseline_ms'], '.1f')}{over} | {r['device'] or '-'} | {r['chosen']} "
+            f"| {baseline_ms(r)} | {r['device'] or '-'} | {r['chosen']} "
             f"| {_f(r['train_s'] / 60 if r['train_s'] is not None else None, '.1f')} "
             f"| {r['samples']['train']} / {r['test_samples']} | {_held(r['holdout'])} "
             f"| {_f(r['paper_ssim'], '.3f')} "
