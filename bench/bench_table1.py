@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import functools
 import json
+import math
 import re
 import shlex
 import sys
@@ -258,7 +259,7 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
         ax.annotate(f"u0 {w['u0']}", (w["ms"], w["ssim"]), fontsize=7)
     ax.set_xscale("log")
     # Plain ms at 1, 2, 5 per decade: the default labels every minor tick of a short decade.
-    ax.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_locator(ticker.LogLocator(subs=log_subs(*ax.get_xlim())))
     ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.xaxis.set_minor_formatter(ticker.NullFormatter())
     ax.set_xlabel("ms per 768 x 512 frame")
@@ -269,6 +270,17 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
     fig.savefig(out / names[1], dpi=110)
     plt.close(fig)
     return names
+
+
+def log_subs(lo: float, hi: float) -> tuple[float, ...]:
+    """Tick mantissas for a log axis from lo to hi: 1, 2, 5 per decade where that labels at
+    least two ticks, else every integer, so a range inside one 1-2-5 gap (250 to 480 ms) still
+    gets labels."""
+    decades = range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+    fine = (1.0, 2.0, 5.0)
+    if sum(lo <= m * 10.0**e <= hi for e in decades for m in fine) >= 2:
+        return fine
+    return tuple(float(m) for m in range(1, 10))
 
 
 def _f(v, fmt: str) -> str:

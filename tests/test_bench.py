@@ -274,3 +274,23 @@ def test_bench_table1_marks_a_shader_whose_cheapest_setting_is_over_the_network_
     }
     assert "| 100.0 | 325.0 (over) |" in table["| do"]
     assert "| 100.0 | 90.0 |" in table["| ao"]
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "ticks"),
+    [
+        (60.0, 900.0, [100.0, 200.0, 500.0]),
+        (250.0, 480.0, [300.0, 400.0]),
+        (1.2, 4.5, [2.0, 3.0, 4.0]),
+    ],
+)
+def test_bench_table1_labels_at_least_two_ticks_of_a_log_axis(lo, hi, ticks, monkeypatch):
+    """1, 2, 5 per decade where two of them fall on the axis; every integer mantissa where the
+    axis lies inside one 1-2-5 gap, as GI's 250 to 480 ms did, so its plot keeps ms labels."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import log_subs
+
+    subs = log_subs(lo, hi)
+    decades = range(-1, 4)
+    got = sorted(m * 10.0**e for e in decades for m in subs if lo <= m * 10.0**e <= hi)
+    assert got == pytest.approx(ticks)
