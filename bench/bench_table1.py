@@ -258,7 +258,8 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
     for w in nets:
         ax.annotate(f"u0 {w['u0']}", (w["ms"], w["ssim"]), fontsize=7)
     ax.set_xscale("log")
-    # Plain ms at 1, 2, 5 per decade: the default labels every minor tick of a short decade.
+    # Plain ms at 1, 2, 5 per decade (every mantissa where those leave under two labels): the
+    # default labels every minor tick of a short decade.
     ax.xaxis.set_major_locator(ticker.LogLocator(subs=log_subs(*ax.get_xlim())))
     ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.xaxis.set_minor_formatter(ticker.NullFormatter())
