@@ -27,7 +27,7 @@ from dsgen import threads
 from dsgen.assess import timing
 from dsgen.assess.baselines.base import Frame
 from dsgen.assess.evaluate import Method, method, score_baseline
-from dsgen.assess.report import PAPER, baseline_ms, row
+from dsgen.assess.report import PAPER, baseline_ms, cell, row
 from dsgen.learn.config import pick_device
 from dsgen.learn.loader import ShardDataset
 from dsgen.learn.runs import Trained, load_model, read_config, read_metrics
@@ -273,6 +273,17 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
     return names
 
 
+def to_plot(rows: dict, fresh: dict, out: Path) -> list[str]:
+    """The effects whose PNGs to draw: the rows just measured, and a carried row only where its
+    pictures are missing, so a one-effect rerun leaves the other rows' files as they were."""
+    names = ("curves", "quality-time")
+    return [
+        e
+        for e in rows
+        if e in fresh or not all((out / f"table1-{e}-{n}.png").is_file() for n in names)
+    ]
+
+
 def log_subs(lo: float, hi: float) -> tuple[float, ...]:
     """Tick mantissas for a log axis from lo to hi: 1, 2, 5 per decade where that labels at
     least two ticks, else every integer, so a range inside one 1-2-5 gap (250 to 480 ms) still
@@ -282,10 +293,6 @@ def log_subs(lo: float, hi: float) -> tuple[float, ...]:
     if sum(lo <= m * 10.0**e <= hi for e in decades for m in fine) >= 2:
         return fine
     return tuple(float(m) for m in range(1, 10))
-
-
-def _f(v, fmt: str) -> str:
-    return "-" if v is None else format(v, fmt)
 
 
 def spread(seeds: list[dict]) -> str:
@@ -324,21 +331,21 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
     ]
     for effect, r in rows.items():
         w, h = r["row"], r["row"]["holdout"]
-        held = "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')}"
+        held = "-" if h is None else f"{cell(h[0], '.3f')} / {cell(h[1], '.3f')}"
         ttl, t = r["time_to_shader_s"], r["trained"]
         threads = {None: "", 0: ", auto threads", 1: ", 1 thread"}.get(
             t["threads"], f", {t['threads']} threads"
         )
         precision = f", {t['precision']}" if t.get("precision") else ""
         trained = (
-            f"{t['steps'] // 1000} k steps{threads}{precision}, {_f(t['train_min'], '.0f')} min"
+            f"{t['steps'] // 1000} k steps{threads}{precision}, {cell(t['train_min'], '.0f')} min"
         )
         lines.append(
-            f"| {effect} | {_f(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
-            f"| {_f(w['baseline_ssim'], '.3f')} | {_f(w['network_ms'], '.1f')} "
+            f"| {effect} | {cell(w['ssim'], '.3f')} | {w['baseline'] or '-'} "
+            f"| {cell(w['baseline_ssim'], '.3f')} | {cell(w['network_ms'], '.1f')} "
             f"| {baseline_ms(w)} | {held} | {w['chosen']} | {trained} "
             f"| {'not yet' if ttl is None else f'{ttl / 60:.0f} min'} "
-            f"| {_f(PAPER[effect][0], '.3f')} | {_f(PAPER[effect][1], 'g')} "
+            f"| {cell(PAPER[effect][0], '.3f')} | {cell(PAPER[effect][1], 'g')} "
             f"| {spread(r.get('seeds', []))} | {when(r['measured'])} |"
         )
     lines += ["", *[f"{r['note']}\n" for r in rows.values() if r["note"]], PRODUCTION, ""]
@@ -471,8 +478,8 @@ def main() -> None:
     name = f"table1-{args.profile}"
     RESULTS.mkdir(exist_ok=True)
     rows = carried(RESULTS / f"{name}.json", results)
-    for e, r in rows.items():
-        plots(e, r, RESULTS)
+    for e in to_plot(rows, results, RESULTS):
+        plots(e, rows[e], RESULTS)
     text = "\n".join(markdown(rows, head)) + "\n"
     print(text)
     (RESULTS / f"{name}.md").write_text(text)

@@ -171,6 +171,23 @@ def test_bench_table1_keeps_the_rows_whose_runs_are_not_here(tmp_path, monkeypat
     assert "plots of dof plotted on 2026-12-21" in text
 
 
+def test_bench_table1_redraws_only_fresh_rows_and_carried_rows_missing_a_picture(
+    tmp_path, monkeypatch
+):
+    """A one-effect rerun draws that effect's PNGs, a carried row's only where one is missing."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    from bench_table1 import to_plot
+
+    for e in ("ao", "do"):
+        for n in ("curves", "quality-time"):
+            (tmp_path / f"table1-{e}-{n}.png").write_bytes(b"png")
+    (tmp_path / "table1-do-curves.png").unlink()
+    rows = {e: _row(e, "2026-12-20", "aaaaaaa", 0.5) for e in ("ao", "gi", "do", "dof")}
+    fresh = {"gi": rows["gi"]}
+    assert to_plot(rows, fresh, tmp_path) == ["gi", "do", "dof"]
+    assert to_plot({"ao": rows["ao"]}, {}, tmp_path) == []
+
+
 def test_bench_table1_counts_an_effects_widths_but_not_an_effect_named_alike(tmp_path, monkeypatch):
     """runs/do-u08 is a do width; runs/dof (another effect) and runs/do-old are not."""
     monkeypatch.syspath_prepend(str(BENCH))

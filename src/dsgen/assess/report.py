@@ -82,17 +82,18 @@ def _holdout(run: Path) -> tuple[float, float | None, int] | None:
 
 
 def _held(h) -> str:
-    return "-" if h is None else f"{_f(h[0], '.3f')} / {_f(h[1], '.3f')} ({h[2]})"
+    return "-" if h is None else f"{cell(h[0], '.3f')} / {cell(h[1], '.3f')} ({h[2]})"
 
 
-def _f(v, fmt: str) -> str:
+def cell(v, fmt: str) -> str:
+    """A table cell: the value in its format, '-' where it was not measured."""
     return "-" if v is None else format(v, fmt)
 
 
 def baseline_ms(r: dict) -> str:
     """A row's baseline ms, marked (over) where even its cheapest setting exceeds the network's."""
     over = "" if r["same_time"] or r["baseline_ms"] is None else " (over)"
-    return f"{_f(r['baseline_ms'], '.1f')}{over}"
+    return f"{cell(r['baseline_ms'], '.1f')}{over}"
 
 
 def markdown(rows: list[dict]) -> str:
@@ -107,13 +108,13 @@ def markdown(rows: list[dict]) -> str:
     for r in rows:
         lines.append(
             f"| {r['effect']} | {r['inputs']} | {'yes' if r['mono'] else 'no'} | {r['u0']} "
-            f"| {r['levels']} | {r['kernel']} | {r['params']:,} | {_f(r['ssim'], '.3f')} "
-            f"| {r['baseline'] or '-'} | {_f(r['baseline_ssim'], '.3f')} "
-            f"| {_f(r['trivial_ssim'], '.3f')} | {_f(r['network_ms'], '.1f')} "
+            f"| {r['levels']} | {r['kernel']} | {r['params']:,} | {cell(r['ssim'], '.3f')} "
+            f"| {r['baseline'] or '-'} | {cell(r['baseline_ssim'], '.3f')} "
+            f"| {cell(r['trivial_ssim'], '.3f')} | {cell(r['network_ms'], '.1f')} "
             f"| {baseline_ms(r)} | {r['device'] or '-'} | {r['chosen']} "
-            f"| {_f(r['train_s'] / 60 if r['train_s'] is not None else None, '.1f')} "
+            f"| {cell(r['train_s'] / 60 if r['train_s'] is not None else None, '.1f')} "
             f"| {r['samples']['train']} / {r['test_samples']} | {_held(r['holdout'])} "
-            f"| {_f(r['paper_ssim'], '.3f')} "
-            f"| {_f(r['paper_ms'], 'g')} |"
+            f"| {cell(r['paper_ssim'], '.3f')} "
+            f"| {cell(r['paper_ms'], 'g')} |"
         )
     return "\n".join(lines)
