@@ -29,13 +29,14 @@ main() {
         # 26 k (4 steps/s on 2 cores after an 11-min render); multi's 20 k (3.3 to 4.9
         # steps/s, its 14 input channels, after a 10- to 12-min render); ibl's per-pixel
         # u0-300 network 12 k (2.2 steps/s in fp32 on 2 cores: 300 features a pixel); gi at
-        # u0 8, lr 0.0003, 40 k: over u0 16's SSIM at a third to a half of its frame time, 46 to
-        # 56 min on an AVX2 EPYC (val 0.705 against 0.703 at lr 0.001 and 0.692 at 0.003)
+        # u0 8, 6 levels, lr 0.0003, 40 k: over u0 16's SSIM at a third to a half of its frame
+        # time, 66 min on an AVX2 EPYC (val 0.711 against 5 levels' 0.705, the sixth level
+        # doubling the reach indirect light needs)
         render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
         recipe=()
         case "$effect" in
         ao | aa) steps=64000 ;;
-        gi) steps=40000 recipe=(--u0 8 --lr 0.0003) ;;
+        gi) steps=40000 recipe=(--u0 8 --levels 6 --lr 0.0003) ;;
         dof) steps=26000 ;;
         multi) steps=20000 ;;
         ibl) steps=12000 ;;
