@@ -225,7 +225,12 @@ def effect_result(
     }
 
 
-def plots(effect: str, result: dict, out: Path) -> list[str]:
+def pictures(effect: str) -> tuple[str, str]:
+    """File names of one effect's learning curves and quality-time plot."""
+    return f"table1-{effect}-curves.png", f"table1-{effect}-quality-time.png"
+
+
+def plots(effect: str, result: dict, out: Path) -> tuple[str, str]:
     """The learning curves and the quality-time plot of one effect, as PNGs in `out`."""
     import matplotlib
 
@@ -245,7 +250,7 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{effect}: learning curves")
     fig.tight_layout()
-    names = [f"table1-{effect}-curves.png", f"table1-{effect}-quality-time.png"]
+    names = pictures(effect)
     fig.savefig(out / names[0], dpi=110)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
@@ -276,12 +281,7 @@ def plots(effect: str, result: dict, out: Path) -> list[str]:
 def to_plot(rows: dict, fresh: dict, out: Path) -> list[str]:
     """The effects whose PNGs to draw: the rows just measured, and a carried row only where its
     pictures are missing, so a one-effect rerun leaves the other rows' files as they were."""
-    names = ("curves", "quality-time")
-    return [
-        e
-        for e in rows
-        if e in fresh or not all((out / f"table1-{e}-{n}.png").is_file() for n in names)
-    ]
+    return [e for e in rows if e in fresh or not all((out / n).is_file() for n in pictures(e))]
 
 
 def log_subs(lo: float, hi: float) -> tuple[float, ...]:
@@ -296,11 +296,15 @@ def log_subs(lo: float, hi: float) -> tuple[float, ...]:
 
 
 def spread(seeds: list[dict]) -> str:
-    """'3: 0.970 to 0.974' (seeds and the range of their test SSIM), '1' for one seed."""
+    """'3: 0.970 to 0.974 / 0.951 to 0.960' (seeds, the range of their test SSIM and of their
+    held-out SSIM where every seed has one), '1' for one seed."""
     if len(seeds) < 2:
         return "1"
-    ssim = [s["ssim"] for s in seeds]
-    return f"{len(seeds)}: {min(ssim):.3f} to {max(ssim):.3f}"
+    columns = [[s["ssim"] for s in seeds]]
+    held = [s.get("holdout") for s in seeds]
+    if None not in held:
+        columns.append(held)
+    return f"{len(seeds)}: " + " / ".join(f"{min(v):.3f} to {max(v):.3f}" for v in columns)
 
 
 def carried(previous: Path, fresh: dict[str, dict]) -> dict[str, dict]:
@@ -326,7 +330,7 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
     lines += [
         "| effect | network SSIM (test) | best same-time shader | its SSIM | network ms | its ms "
         "| held-out: network / shader | checkpoint | trained | time to a shader | paper SSIM "
-        "| paper ms | seeds: test SSIM | measured |",
+        "| paper ms | seeds: test / held-out SSIM | measured |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for effect, r in rows.items():
@@ -361,7 +365,8 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         "A row's measured column gives the date, CPU and commit of the bench run that measured "
         "it (the header above names the machine of the last run only); "
         "a rerun replaces the rows whose runs it finds and keeps the others. Seeds: the row's "
-        "run and its reruns with another --seed (runs/EFFECT-sN), the range of their test SSIM; "
+        "run and its reruns with another --seed (runs/EFFECT-sN), the range of their test SSIM "
+        "and of their held-out SSIM; "
         "the row itself is runs/EFFECT. A shader's ms marked (over) is its cheapest setting, "
         "still over the network's time. "
         + " ".join(
@@ -369,8 +374,9 @@ def markdown(rows: dict, head: list[str]) -> list[str]:
         )
     )
     for effect in rows:
-        lines += ["", f"![{effect} learning curves](table1-{effect}-curves.png)"]
-        lines += [f"![{effect} quality against time](table1-{effect}-quality-time.png)"]
+        curves, quality_time = pictures(effect)
+        lines += ["", f"![{effect} learning curves]({curves})"]
+        lines += [f"![{effect} quality against time]({quality_time})"]
     return lines
 
 

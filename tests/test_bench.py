@@ -231,6 +231,9 @@ def test_bench_table1_finds_an_effects_seeds_and_says_how_far_apart_they_land(
     assert recipe_difference(tmp_path / "aa", tmp_path / "aa-s1") is None
     assert spread([{"ssim": 0.972}]) == spread([]) == "1"
     assert spread([{"ssim": 0.972}, {"ssim": 0.969}, {"ssim": 0.975}]) == "3: 0.969 to 0.975"
+    two = [{"ssim": 0.756, "holdout": 0.652}, {"ssim": 0.754, "holdout": 0.644}]
+    assert spread(two) == "2: 0.754 to 0.756 / 0.644 to 0.652"
+    assert spread([two[0], {"ssim": 0.75, "holdout": None}]) == "2: 0.750 to 0.756"
 
 
 def test_bench_table1_refuses_a_seed_run_of_another_recipe_before_any_work(tmp_path):
