@@ -29,14 +29,14 @@ main() {
         # 26 k (4 steps/s on 2 cores after an 11-min render); multi's 20 k (3.3 to 4.9
         # steps/s, its 14 input channels, after a 10- to 12-min render); ibl's per-pixel
         # u0-300 network 12 k (2.2 steps/s in fp32 on 2 cores: 300 features a pixel); gi at
-        # u0 8, 6 levels, lr 0.0003, 40 k: over u0 16's SSIM at about half its frame time, 57-65
-        # min on an AVX2 EPYC (val 0.711 against 0.705 at 5 levels, 126 px of reach, and 0.708
-        # at 7; 6 levels see 254 px)
+        # u0 8, 6 levels, lr 0.0003, 60 k: over u0 16's SSIM at about a quarter to half its
+        # frame time, 92 min on an AVX2 EPYC (val 0.718 against 0.711 at 40 k; at 40 k 0.705
+        # at 5 levels, 126 px of reach, and 0.708 at 7; 6 levels see 254 px)
         render=(--views 50 --test-views 10 --res 256 --spp 64 --test-spp 256)
         recipe=()
         case "$effect" in
         ao | aa) steps=64000 ;;
-        gi) steps=40000 recipe=(--u0 8 --levels 6 --lr 0.0003) ;;
+        gi) steps=60000 recipe=(--u0 8 --levels 6 --lr 0.0003) ;;
         dof) steps=26000 ;;
         multi) steps=20000 ;;
         ibl) steps=12000 ;;

@@ -45,7 +45,7 @@ def reproduce(tmp_path: Path, *args: str, edit: bool = False) -> tuple[int, str,
     [
         ("ao", 64000, {}),
         ("aa", 64000, {}),
-        ("gi", 40000, {"--u0": "8", "--levels": "6", "--lr": "0.0003"}),
+        ("gi", 60000, {"--u0": "8", "--levels": "6", "--lr": "0.0003"}),
         ("sss", 32000, {}),
         ("dof", 26000, {}),
         ("multi", 20000, {}),
@@ -54,7 +54,7 @@ def reproduce(tmp_path: Path, *args: str, edit: bool = False) -> tuple[int, str,
 )
 def test_the_cpu_profile_renders_trains_evaluates_and_reports(tmp_path, effect, steps, recipe):
     """Render, the held-out render, train to the profile's steps and recipe (u0-8 networks twice
-    the u0-16 ones' steps, gi at u0 8, 6 levels and lr 0.0003 for 40 k, dof's slower u0-16
+    the u0-16 ones' steps, gi at u0 8, 6 levels and lr 0.0003 for 60 k, dof's slower u0-16
     network 13/16, multi's 5/8 and ibl's per-pixel u0-300 network 3/8 of them, to fit two hours;
     Table 1's width and the default lr elsewhere), evaluate on test and held-out, report: once
     each, in order."""
