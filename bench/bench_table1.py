@@ -250,8 +250,8 @@ def plots(effect: str, result: dict, out: Path) -> tuple[str, str]:
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{effect}: learning curves")
     fig.tight_layout()
-    names = pictures(effect)
-    fig.savefig(out / names[0], dpi=110)
+    curves, quality_time = pictures(effect)
+    fig.savefig(out / curves, dpi=110)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for i, (name, points) in enumerate(result["ladders"].items()):
@@ -273,9 +273,9 @@ def plots(effect: str, result: dict, out: Path) -> tuple[str, str]:
     ax.legend(fontsize=7)
     ax.set_title(f"{effect}: quality against time")
     fig.tight_layout()
-    fig.savefig(out / names[1], dpi=110)
+    fig.savefig(out / quality_time, dpi=110)
     plt.close(fig)
-    return names
+    return curves, quality_time
 
 
 def to_plot(rows: dict, fresh: dict, out: Path) -> list[str]:
